@@ -1,0 +1,171 @@
+"""Frozen value types that cross the guidance core's boundary.
+
+The core's one stateful runner, :class:`cpf_guidance.core.agent.Agent`, takes a
+:class:`VehicleEstimate` and a list of coordination messages, and returns an
+:class:`AutopilotCommand` and a list of :class:`Outbound` messages. Nothing here knows
+how the values travel (in-process, MAVLink over UDP, a log file).
+
+Frames and units (MATH.md): local planar frame x = North, y = East, metres; heading and
+course from North, positive clockwise; radians and SI everywhere. Time is seconds on the
+autopilot's clock, always derived from integer microseconds with :func:`seconds` so that an
+in-process run and a MAVLink run build bit-identical floats from the same stamp.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+__all__ = [
+    "seconds",
+    "micros",
+    "VehicleEstimate",
+    "AutopilotCommand",
+    "MessageKind",
+    "CoordUpdate",
+    "StateQuery",
+    "StateReply",
+    "CoordMessage",
+    "Outbound",
+]
+
+G_MPS2 = 9.80665
+
+
+def seconds(t_us: int) -> float:
+    """Seconds from integer microseconds; the one conversion every clock goes through."""
+    return t_us / 1_000_000
+
+
+def micros(t_s: float) -> int:
+    """Integer microseconds nearest to ``t_s`` seconds."""
+    return int(round(t_s * 1_000_000))
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleEstimate:
+    """What the guidance knows of its own aircraft at one instant (estimates, not truth).
+
+    Attributes
+    ----------
+    t_s : autopilot time, s.
+    north_m, east_m : position in the mission's local frame, m.
+    alt_m : altitude above the mission origin, m (positive up).
+    vn_mps, ve_mps : ground velocity, north and east, m/s.
+    airspeed_mps : indicated/true airspeed as the autopilot reports it, m/s.
+    roll_rad : bank angle, rad (positive right wing down).
+    yaw_rad : heading of the nose, rad from North.
+    wind_n_mps, wind_e_mps : estimated wind (velocity of the air mass), m/s.
+    """
+
+    t_s: float
+    north_m: float
+    east_m: float
+    alt_m: float
+    vn_mps: float
+    ve_mps: float
+    airspeed_mps: float
+    roll_rad: float = 0.0
+    yaw_rad: float = 0.0
+    wind_n_mps: float = 0.0
+    wind_e_mps: float = 0.0
+
+    @property
+    def groundspeed_mps(self) -> float:
+        return math.hypot(self.vn_mps, self.ve_mps)
+
+    @property
+    def course_rad(self) -> float:
+        """Course over ground, rad from North; the heading when nearly stationary."""
+        if self.groundspeed_mps < 1e-6:
+            return self.yaw_rad
+        return math.atan2(self.ve_mps, self.vn_mps)
+
+
+@dataclass(frozen=True, slots=True)
+class AutopilotCommand:
+    """What the guidance asks of its autopilot for the coming frame.
+
+    Attributes
+    ----------
+    roll_rad : commanded bank angle, rad, already within the airframe's bank limit.
+    airspeed_mps : commanded airspeed, m/s, already within the airframe's envelope.
+    altitude_m : commanded altitude above the mission origin, m.
+    engaged : False when the guidance is not flying the aircraft (not in GUIDED, link lost):
+        the values then carry no request and a transport sends nothing.
+    """
+
+    roll_rad: float
+    airspeed_mps: float
+    altitude_m: float
+    engaged: bool = True
+
+
+class MessageKind(enum.IntFlag):
+    """Why a coordination update was sent (the flags field of the dialect's event message)."""
+
+    EVENT = 1  # the trigger rule fired (or a periodic update)
+    REFRESH = 2  # the refresh T_max elapsed without an event
+    INITIAL = 4  # the first announcement of an agent's state when it engages
+    LEAVING = 8  # the aircraft leaves coordination (out of GUIDED, link lost)
+    REJOIN = 16  # the aircraft is back after LEAVING
+
+
+@dataclass(frozen=True, slots=True)
+class CoordUpdate:
+    """An agent's announcement of its coordination state at its event.
+
+    A neighbour reconstructs θ_j(t) = theta_m + (v_d + vr_mps)(t − stamp_s) exactly from it
+    (the predictive broadcast, MATH.md), and uses ``vr_mps`` in ξ_i = Σ_j (v_r,i − v_r,j).
+
+    Attributes
+    ----------
+    sender : aircraft id (the MAVLink system id).
+    stamp_s : sender's autopilot time of the event, s.
+    theta_m : θ = γ − s at the event, metres of the reference path.
+    vr_mps : the correction held from the event on, m/s of γ.
+    q_m : q_i at the event, m (what the paper's protocol sends).
+    seq : event sequence number of the sender, increasing by one per update.
+    kind : MessageKind flags.
+    """
+
+    sender: int
+    stamp_s: float
+    theta_m: float
+    vr_mps: float
+    q_m: float
+    seq: int
+    kind: MessageKind = MessageKind.EVENT
+
+
+@dataclass(frozen=True, slots=True)
+class StateQuery:
+    """The paper's protocol: at its event, ``sender`` asks a neighbour for its θ."""
+
+    sender: int
+    stamp_s: float
+    seq: int
+
+
+@dataclass(frozen=True, slots=True)
+class StateReply:
+    """The answer to a :class:`StateQuery`: the replier's θ and held correction at stamp_s."""
+
+    sender: int
+    stamp_s: float
+    theta_m: float
+    vr_mps: float
+    query_seq: int
+    seq: int
+
+
+CoordMessage = CoordUpdate | StateQuery | StateReply
+
+
+@dataclass(frozen=True, slots=True)
+class Outbound:
+    """A coordination message addressed to one neighbour (by aircraft id)."""
+
+    dest: int
+    message: CoordMessage
