@@ -1,0 +1,160 @@
+"""The guidance agent of one aircraft: path following plus coordination, one step at a time.
+
+``Agent.step(t, estimate, inbox) -> (AutopilotCommand, [Outbound])`` is the whole interface.
+It holds no socket and no clock of its own: time is what the caller passes (the autopilot's
+clock), messages are what the caller delivered. The same object runs inside the in-process
+simulation and inside a MAVLink companion process.
+
+Per step (MATH.md):
+1. coordination: take the messages, decide an event, hold v_r,i; γ_i(t) follows (12);
+2. path following: ê from the estimate, u = [v_f, ω] from law (6) with the course and
+   ground speed for ψ and v (the law is kinematic over the ground);
+3. commands: φ_r = atan2(v_f ω, g) clipped to the bank limit; the airspeed that gives v_f
+   over the ground in the estimated wind, clipped to the envelope; the formation altitude.
+Time spent at each limit is accumulated (saturation breaks Theorem 1's assumptions).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from cpf_guidance.core.coordination import CoordinationParams, Coordinator
+from cpf_guidance.core.following import (
+    Feedforward, FollowingGains, airspeed_for_groundspeed, following_law, path_error,
+    roll_from_turn_rate,
+)
+from cpf_guidance.core.paths import OffsetPath
+from cpf_guidance.core.types import AutopilotCommand, CoordMessage, Outbound, VehicleEstimate
+
+__all__ = ["Limits", "AgentParams", "AgentStatus", "Agent"]
+
+
+@dataclass(frozen=True, slots=True)
+class Limits:
+    """What the autopilot may be asked for: bank limit (rad), airspeed envelope (m/s)."""
+
+    bank_limit_rad: float
+    airspeed_min_mps: float
+    airspeed_max_mps: float
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.bank_limit_rad < math.pi / 2:
+            raise ValueError("bank limit must lie in (0, 90) deg")
+        if not 0.0 < self.airspeed_min_mps < self.airspeed_max_mps:
+            raise ValueError("airspeed envelope must satisfy 0 < min < max")
+
+
+@dataclass(frozen=True)
+class AgentParams:
+    """Everything one agent needs, frozen. ``gamma0_m`` None: start at the path point nearest
+    to the aircraft; ``priors``: neighbours' θ at engagement when the mission fixes them."""
+
+    agent_id: int
+    path: OffsetPath
+    altitude_m: float
+    gains: FollowingGains
+    limits: Limits
+    coordination: CoordinationParams
+    gamma0_m: float | None = None
+    priors: tuple[tuple[int, float], ...] = ()
+    use_wind: bool = True
+    nearest_window_m: float = 500.0
+
+
+@dataclass(frozen=True, slots=True)
+class AgentStatus:
+    """A snapshot of the agent after a step, for logs and plots."""
+
+    t_s: float
+    gamma_m: float
+    theta_m: float
+    vr_mps: float
+    q_m: float
+    q_ref_m: float
+    bound_m: float  # β|q| + μ, the right side of the rule
+    e1_m: float
+    e2_m: float
+    speed_cmd_mps: float  # v_f (ground)
+    turn_rate_rps: float
+    roll_cmd_rad: float
+    airspeed_cmd_mps: float
+    roll_saturated: bool
+    airspeed_saturated: bool
+    event: bool
+
+
+class Agent:
+    """Thin stateful runner around the pure laws; see the module docstring."""
+
+    def __init__(self, params: AgentParams) -> None:
+        self.p = params
+        self.coord = Coordinator(params.coordination)
+        self.status: AgentStatus | None = None
+        self.roll_saturated_s = 0.0
+        self.airspeed_saturated_s = 0.0
+        self._t_prev: float | None = None
+        self._last_sat = (False, False)
+
+    @property
+    def id(self) -> int:
+        return self.p.agent_id
+
+    def step(self, t_s: float, est: VehicleEstimate,
+             inbox: list[CoordMessage]) -> tuple[AutopilotCommand, list[Outbound]]:
+        p = self.p
+        events_before = self.coord.counters.events
+        if not self.coord.started:
+            g0 = p.gamma0_m
+            if g0 is None:
+                g0 = p.path.nearest(est.north_m, est.east_m, 0.0)
+            out = self.coord.start(t_s, g0, dict(p.priors) or None, inbox)
+        else:
+            out = self.coord.step(t_s, inbox)
+        if self._t_prev is not None:
+            dt = max(t_s - self._t_prev, 0.0)
+            self.roll_saturated_s += dt * self._last_sat[0]
+            self.airspeed_saturated_s += dt * self._last_sat[1]
+        self._t_prev = t_s
+
+        c = self.coord
+        gamma = c.gamma(t_s)
+        vd, vr = c.p.vd_mps, c.vr
+        pd = p.path.position(gamma)
+        dpd = p.path.derivative(gamma)
+        psi = est.course_rad
+        g = p.gains
+        e1, e2 = path_error(est.north_m, est.east_m, psi, pd, g.eps1_m, g.eps2_m)
+        v_ff = vd + vr if g.feedforward is Feedforward.FULL else vd
+        v_f, omega = following_law(e1, e2, psi, dpd, v_ff, g)
+
+        lim = p.limits
+        roll = roll_from_turn_rate(v_f, omega)
+        roll_c = max(-lim.bank_limit_rad, min(lim.bank_limit_rad, roll))
+        if p.use_wind:
+            air = airspeed_for_groundspeed(v_f, psi, est.wind_n_mps, est.wind_e_mps)
+            if v_f < 0.0:
+                air = 0.0  # asks to go backwards: as slow as allowed
+        else:
+            air = v_f
+        air_c = max(lim.airspeed_min_mps, min(lim.airspeed_max_mps, air))
+        sat = (roll_c != roll, air_c != air)
+        self._last_sat = sat
+
+        q = c.q(t_s)
+        self.status = AgentStatus(
+            t_s=t_s, gamma_m=gamma, theta_m=c.theta(t_s), vr_mps=vr, q_m=q, q_ref_m=c.q_ref,
+            bound_m=c.p.beta * abs(q) + c.p.mu_m, e1_m=e1, e2_m=e2, speed_cmd_mps=v_f,
+            turn_rate_rps=omega, roll_cmd_rad=roll_c, airspeed_cmd_mps=air_c,
+            roll_saturated=sat[0], airspeed_saturated=sat[1],
+            event=c.counters.events > events_before,
+        )
+        return AutopilotCommand(roll_c, air_c, p.altitude_m), out
+
+    def disengage(self, t_s: float) -> list[Outbound]:
+        """The aircraft leaves the guidance (out of GUIDED, autopilot lost): tell the team."""
+        self._t_prev = None
+        return self.coord.leave(t_s)
+
+    def reengage(self, t_s: float) -> list[Outbound]:
+        return self.coord.rejoin(t_s)

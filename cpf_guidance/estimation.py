@@ -1,0 +1,77 @@
+"""What the guidance sees: the true state passed through seeded estimation errors.
+
+The aircraft's navigation solution is modelled as truth plus zero-mean Gaussian noise
+(position, velocity, attitude, airspeed), a constant position bias, and a pure delay (a
+buffer of past estimates). The errors are drawn from the aircraft's own stream of the mission
+seed, one draw per guidance frame, so runs are reproducible and aircraft independent. The same
+estimator serves the unicycle model, the in-process JSBSim team and the SITL stand-in (which
+sends the noisy state as its telemetry, as a real autopilot sends its EKF's).
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from cpf_guidance.core.types import VehicleEstimate
+
+__all__ = ["NoiseSpec", "Estimator"]
+
+
+@dataclass(frozen=True, slots=True)
+class NoiseSpec:
+    position_m: float = 0.0
+    velocity_mps: float = 0.0
+    attitude_rad: float = 0.0
+    airspeed_mps: float = 0.0
+    bias_n_m: float = 0.0
+    bias_e_m: float = 0.0
+    delay_s: float = 0.0
+
+    @property
+    def zero(self) -> bool:
+        return not (self.position_m or self.velocity_mps or self.attitude_rad
+                    or self.airspeed_mps or self.bias_n_m or self.bias_e_m or self.delay_s)
+
+
+class Estimator:
+    """Truth → estimate, one call per guidance frame."""
+
+    def __init__(self, spec: NoiseSpec, rng: np.random.Generator, frame_s: float) -> None:
+        self.spec = spec
+        self.rng = rng
+        self.lag_frames = int(round(spec.delay_s / frame_s)) if frame_s > 0 else 0
+        self._buf: collections.deque[VehicleEstimate] = collections.deque()
+
+    def __call__(self, truth: VehicleEstimate) -> VehicleEstimate:
+        s = self.spec
+        if s.zero:
+            return truth
+        n = self.rng.standard_normal(6)
+        est = replace(
+            truth,
+            north_m=truth.north_m + s.bias_n_m + s.position_m * n[0],
+            east_m=truth.east_m + s.bias_e_m + s.position_m * n[1],
+            vn_mps=truth.vn_mps + s.velocity_mps * n[2],
+            ve_mps=truth.ve_mps + s.velocity_mps * n[3],
+            roll_rad=truth.roll_rad + s.attitude_rad * n[4],
+            airspeed_mps=max(truth.airspeed_mps + s.airspeed_mps * n[5], 0.0),
+        )
+        if not self.lag_frames:
+            return est
+        self._buf.append(est)
+        if len(self._buf) > self.lag_frames + 1:
+            self._buf.popleft()
+        old = self._buf[0]
+        # a delayed solution keeps the current time stamp (the guidance cannot tell)
+        return replace(old, t_s=truth.t_s)
+
+
+def noise_from_mission(noise) -> NoiseSpec:
+    """The mission's ``environment.noise`` section as a :class:`NoiseSpec` (SI units)."""
+    return NoiseSpec(noise.position_m, noise.velocity_mps, math.radians(noise.attitude_deg),
+                     noise.airspeed_mps, noise.position_bias_m[0], noise.position_bias_m[1],
+                     noise.delay_s)

@@ -1,0 +1,676 @@
+"""Mission files: YAML → validated, frozen mission objects → the agents' frozen parameters.
+
+A mission names the team (aircraft, airframes, formation offsets, start states), the reference
+path, the speed assignment, the guidance gains and limits, the coordination (mode, β, μ,
+lower bound, refresh, topology), the environment (wind, turbulence, noise, seed), the network
+(loss, delay) and the session (duration, rates). Units are part of every key name
+(``heading_deg``, ``vd_mps``); radians and SI are what the rest of the code sees.
+
+Validation reports every problem it finds at once, each as (field path, reason):
+unknown keys (with the nearest known key, since a wrong unit is usually a wrong suffix), wrong
+types, values out of range, a disconnected topology, a formation offset inside a turn radius,
+rates that do not divide the clock. :class:`MissionError` carries the list; ``cpf check``
+prints it.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path as FsPath
+from typing import Annotated, Any, Literal, Union
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from cpf_guidance.core import paths as P
+from cpf_guidance.core.agent import AgentParams, Limits
+from cpf_guidance.core.coordination import CoordinationParams, Mode, ProtocolKind
+from cpf_guidance.core.following import Feedforward, FollowingGains
+from cpf_guidance.core.graph import Graph, GraphError, chain, complete, ring, star
+from cpf_guidance.core.trigger import lower_bound
+
+__all__ = [
+    "Mission",
+    "MissionError",
+    "Problem",
+    "load_mission",
+    "parse_mission",
+    "apply_overrides",
+    "build_agent_params",
+    "reference_path",
+    "aircraft_path",
+    "mission_graph",
+    "default_mission_path",
+    "airframe_limits",
+]
+
+
+# --------------------------------------------------------------------------- errors
+@dataclass(frozen=True)
+class Problem:
+    field: str
+    reason: str
+
+    def __str__(self) -> str:
+        return f"{self.field}: {self.reason}"
+
+
+class MissionError(ValueError):
+    """A mission that cannot fly; ``problems`` lists every (field, reason) found."""
+
+    def __init__(self, problems: list[Problem], source: str = "mission") -> None:
+        self.problems = problems
+        self.source = source
+        lines = "\n".join(f"  - {p}" for p in problems)
+        super().__init__(f"{source}: {len(problems)} problem(s)\n{lines}")
+
+
+# --------------------------------------------------------------------------- schema
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Fraction = Annotated[float, Field(ge=0, le=1)]
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+NE = tuple[FiniteFloat, FiniteFloat]
+
+
+class Origin(_Strict):
+    """Geodetic origin of the local NED frame (WGS-84)."""
+
+    lat_deg: Annotated[float, Field(ge=-90, le=90)] = 38.7
+    lon_deg: Annotated[float, Field(ge=-180, le=180)] = -9.14
+    alt_m: FiniteFloat = 0.0
+
+
+class LinePath(_Strict):
+    type: Literal["line"]
+    start_ne_m: NE = (0.0, 0.0)
+    heading_deg: FiniteFloat = 0.0
+
+
+class CirclePath(_Strict):
+    type: Literal["circle"]
+    center_ne_m: NE = (0.0, 0.0)
+    radius_m: PositiveFloat
+    clockwise: bool = True
+    start_bearing_deg: FiniteFloat = 180.0
+
+
+class RacetrackPath(_Strict):
+    type: Literal["racetrack"]
+    center_ne_m: NE = (0.0, 0.0)
+    heading_deg: FiniteFloat = 0.0
+    straight_m: PositiveFloat
+    radius_m: PositiveFloat
+    clockwise: bool = True
+
+
+class LawnmowerPath(_Strict):
+    type: Literal["lawnmower"]
+    start_ne_m: NE = (0.0, 0.0)
+    heading_deg: FiniteFloat = 0.0
+    leg_m: PositiveFloat
+    spacing_m: PositiveFloat
+    legs: Annotated[int, Field(ge=1, le=1000)]
+    first_turn_right: bool = True
+
+
+class LineSegment(_Strict):
+    line_m: PositiveFloat
+
+
+class ArcSegment(_Strict):
+    arc_radius_m: PositiveFloat
+    turn_deg: FiniteFloat  # positive right, negative left
+
+
+class CompositeSpec(_Strict):
+    type: Literal["composite"]
+    start_ne_m: NE = (0.0, 0.0)
+    heading_deg: FiniteFloat = 0.0
+    segments: list[Union[LineSegment, ArcSegment]] = Field(min_length=1)
+
+
+PathSpec = Annotated[
+    Union[LinePath, CirclePath, RacetrackPath, LawnmowerPath, CompositeSpec],
+    Field(discriminator="type"),
+]
+
+
+class Speed(_Strict):
+    vd_mps: PositiveFloat  # reference speed along the reference path (γ per second)
+
+
+class Guidance(_Strict):
+    rate_hz: PositiveFloat = 50.0
+    epsilon_m: tuple[FiniteFloat, FiniteFloat] = (20.0, 0.0)
+    kp_per_s: tuple[PositiveFloat, PositiveFloat] = (0.5, 0.5)
+    feedforward: Literal["paper", "full"] = "full"
+    use_wind: bool = True
+
+    @field_validator("epsilon_m")
+    @classmethod
+    def _eps1_nonzero(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if v[0] == 0.0:
+            raise ValueError("epsilon_m[0] (ε1) must be non-zero (Remark 3)")
+        return v
+
+
+class Topology(_Strict):
+    edges: list[tuple[int, int]]
+
+
+class Coordination(_Strict):
+    mode: Literal["periodic", "event", "self"] = "self"
+    protocol: Literal["broadcast", "query"] = "broadcast"
+    beta: float = 0.3
+    mu_m: NonNegFloat = 0.0
+    lower_bound_s: Union[Literal["auto"], NonNegFloat] = "auto"
+    refresh_s: Union[PositiveFloat, None] = None
+    gain_per_s: PositiveFloat = 1.0
+    vr_max_mps: Union[PositiveFloat, None] = None
+    silence_timeout_s: Union[PositiveFloat, None] = None
+    query_timeout_s: PositiveFloat = 1.0
+    topology: Union[Literal["complete", "ring", "chain", "star"], Topology] = "complete"
+
+    @field_validator("beta")
+    @classmethod
+    def _beta_open_unit(cls, v: float) -> float:
+        if not 0.0 < v < 1.0:
+            raise ValueError(f"beta must lie strictly between 0 and 1, got {v}")
+        return v
+
+
+class Start(_Strict):
+    north_m: FiniteFloat = 0.0
+    east_m: FiniteFloat = 0.0
+    alt_m: Union[FiniteFloat, None] = None  # default: the aircraft's formation altitude
+    heading_deg: FiniteFloat = 0.0
+    airspeed_mps: Union[PositiveFloat, None] = None  # default: the airframe's cruise / v_d
+
+
+class LimitsSpec(_Strict):
+    bank_limit_deg: Union[Annotated[float, Field(gt=0, lt=90)], None] = None
+    airspeed_min_mps: Union[PositiveFloat, None] = None
+    airspeed_max_mps: Union[PositiveFloat, None] = None
+
+
+class AircraftSpec(_Strict):
+    id: Annotated[int, Field(ge=1, le=255)]  # the MAVLink system id
+    airframe: str = "unicycle"
+    lateral_m: FiniteFloat = 0.0  # d_i, positive to the right of the reference path
+    along_m: FiniteFloat = 0.0  # s_i
+    altitude_m: FiniteFloat = 100.0  # h_i above the origin
+    gamma0_m: Union[FiniteFloat, None] = None  # None: nearest path point at engagement
+    start: Start = Start()
+    limits: LimitsSpec = LimitsSpec()
+
+
+class UnicycleModel(_Strict):
+    lambda_v: PositiveFloat = 15.0
+    lambda_phi: PositiveFloat = 15.0
+    dt_s: PositiveFloat = 0.01
+
+
+class JsbsimModel(_Strict):
+    rate_hz: PositiveFloat = 120.0
+
+
+class Model(_Strict):
+    default: Literal["unicycle", "jsbsim"] = "unicycle"
+    unicycle: UnicycleModel = UnicycleModel()
+    jsbsim: JsbsimModel = JsbsimModel()
+
+
+class Wind(_Strict):
+    north_mps: FiniteFloat = 0.0
+    east_mps: FiniteFloat = 0.0
+    down_mps: FiniteFloat = 0.0
+
+
+class Turbulence(_Strict):
+    model: Literal["none", "milspec", "tustin"] = "none"
+    severity: Union[Literal["light", "moderate", "severe"], Annotated[int, Field(ge=0, le=7)]] = "light"
+    windspeed_20ft_mps: Union[NonNegFloat, None] = None
+
+
+class Gust(_Strict):
+    t_s: NonNegFloat
+    duration_s: PositiveFloat
+    north_mps: FiniteFloat = 0.0
+    east_mps: FiniteFloat = 0.0
+    down_mps: FiniteFloat = 0.0
+
+
+class Noise(_Strict):
+    """Estimation noise (standard deviations) on what the guidance sees."""
+
+    position_m: NonNegFloat = 0.0
+    velocity_mps: NonNegFloat = 0.0
+    attitude_deg: NonNegFloat = 0.0
+    airspeed_mps: NonNegFloat = 0.0
+    position_bias_m: tuple[FiniteFloat, FiniteFloat] = (0.0, 0.0)
+    delay_s: NonNegFloat = 0.0
+
+
+class Environment(_Strict):
+    wind: Wind = Wind()
+    turbulence: Turbulence = Turbulence()
+    gusts: list[Gust] = []
+    noise: Noise = Noise()
+
+
+class Network(_Strict):
+    """Coordination link faults for every link (issue 5 adds per-link overrides)."""
+
+    loss: Fraction = 0.0
+    delay_s: NonNegFloat = 0.0
+    jitter_s: NonNegFloat = 0.0
+    duplicate: Fraction = 0.0
+    reorder: Fraction = 0.0
+
+
+class Session(_Strict):
+    duration_s: PositiveFloat = 60.0
+    lockstep: bool = True
+
+
+class Evaluation(_Strict):
+    settle_band_m: PositiveFloat = 1.0  # formation settled when the θ spread stays inside this
+    cross_track_band_m: PositiveFloat = 2.0  # an aircraft settled when |cross-track| stays inside
+
+
+class Mission(_Strict):
+    name: str = "mission"
+    description: str = ""
+    seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
+    origin: Origin = Origin()
+    path: PathSpec
+    speed: Speed
+    guidance: Guidance = Guidance()
+    coordination: Coordination = Coordination()
+    aircraft: list[AircraftSpec] = Field(min_length=1)
+    model: Model = Model()
+    environment: Environment = Environment()
+    network: Network = Network()
+    session: Session = Session()
+    evaluation: Evaluation = Evaluation()
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def ids(self) -> tuple[int, ...]:
+        return tuple(a.id for a in self.aircraft)
+
+    def aircraft_by_id(self, aid: int) -> AircraftSpec:
+        for a in self.aircraft:
+            if a.id == aid:
+                return a
+        raise KeyError(f"no aircraft with id {aid} in mission {self.name!r}")
+
+    @property
+    def frame_us(self) -> int:
+        """The guidance period in integer microseconds."""
+        return int(round(1_000_000 / self.guidance.rate_hz))
+
+    def with_overrides(self, **sections: Any) -> "Mission":
+        data = self.model_dump(mode="python")
+        data.update(sections)
+        return parse_mission(data)
+
+
+# --------------------------------------------------------------------------- building
+def reference_path(spec: Any) -> P.Path:
+    """The reference path p_ref(γ) of a path spec."""
+    rad = math.radians
+    if isinstance(spec, LinePath):
+        return P.Line(spec.start_ne_m[0], spec.start_ne_m[1], rad(spec.heading_deg))
+    if isinstance(spec, CirclePath):
+        return P.circle(spec.center_ne_m[0], spec.center_ne_m[1], spec.radius_m,
+                        rad(spec.start_bearing_deg), spec.clockwise)
+    if isinstance(spec, RacetrackPath):
+        return P.racetrack(spec.center_ne_m[0], spec.center_ne_m[1], rad(spec.heading_deg),
+                           spec.straight_m, spec.radius_m, spec.clockwise)
+    if isinstance(spec, LawnmowerPath):
+        return P.lawnmower(spec.start_ne_m[0], spec.start_ne_m[1], rad(spec.heading_deg),
+                           spec.leg_m, spec.spacing_m, spec.legs, spec.first_turn_right)
+    if isinstance(spec, CompositeSpec):
+        segs: list[P.Segment] = []
+        n, e, h = spec.start_ne_m[0], spec.start_ne_m[1], rad(spec.heading_deg)
+        for s in spec.segments:
+            if isinstance(s, LineSegment):
+                seg: P.Segment = P.Line(n, e, h, s.line_m)
+            else:
+                if s.turn_deg == 0.0:
+                    raise P.PathError("an arc segment needs a non-zero turn_deg")
+                sgn = 1.0 if s.turn_deg > 0 else -1.0
+                r = s.arc_radius_m
+                cn, ce = n + sgn * r * -math.sin(h), e + sgn * r * math.cos(h)
+                seg = P.Arc(cn, ce, r, math.atan2(e - ce, n - cn), rad(s.turn_deg))
+            segs.append(seg)
+            n, e = seg.position(seg.length_m)
+            h = seg.heading(seg.length_m)
+        return P.CompositePath(tuple(segs), tolerance_m=1e-6)
+    raise TypeError(f"unknown path spec {type(spec).__name__}")
+
+
+def aircraft_path(mission: Mission, aid: int) -> P.OffsetPath:
+    return P.OffsetPath(reference_path(mission.path), mission.aircraft_by_id(aid).lateral_m)
+
+
+def mission_graph(mission: Mission) -> Graph:
+    ids = mission.ids
+    topo = mission.coordination.topology
+    if isinstance(topo, Topology):
+        return Graph(ids, tuple(tuple(e) for e in topo.edges))
+    return {"complete": complete, "ring": ring, "chain": chain, "star": star}[topo](ids)
+
+
+_UNICYCLE_LIMITS = {"bank_limit_deg": 60.0, "airspeed_min_mps": 1.0, "airspeed_max_mps": 30.0}
+
+
+def airframe_limits(mission: Mission, aid: int) -> Limits:
+    """The guidance limits of one aircraft: its airframe's, overridden by the mission."""
+    a = mission.aircraft_by_id(aid)
+    base = _airframe_defaults(a.airframe)
+    over = {k: v for k, v in a.limits.model_dump().items() if v is not None}
+    vals = {**base, **over}
+    return Limits(math.radians(vals["bank_limit_deg"]), vals["airspeed_min_mps"],
+                  vals["airspeed_max_mps"])
+
+
+def _airframe_defaults(name: str) -> dict[str, float]:
+    try:
+        from cpf_guidance.sim.airframes import load_airframe  # JSBSim side, optional here
+    except ImportError:
+        load_airframe = None
+    if load_airframe is not None:
+        try:
+            spec = load_airframe(name)
+        except (FileNotFoundError, KeyError):
+            spec = None
+        if spec is not None:
+            return {"bank_limit_deg": math.degrees(spec.bank_limit_rad),
+                    "airspeed_min_mps": spec.airspeed_min_mps,
+                    "airspeed_max_mps": spec.airspeed_max_mps}
+    if name == "unicycle":
+        return dict(_UNICYCLE_LIMITS)
+    raise KeyError(f"unknown airframe {name!r}")
+
+
+def known_airframe(name: str) -> bool:
+    try:
+        _airframe_defaults(name)
+        return True
+    except KeyError:
+        return False
+
+
+def build_agent_params(mission: Mission, aid: int) -> AgentParams:
+    """The frozen parameters of aircraft ``aid``'s agent."""
+    a = mission.aircraft_by_id(aid)
+    g, c = mission.guidance, mission.coordination
+    graph = mission_graph(mission)
+    n = len(mission.aircraft)
+    lb = lower_bound(c.beta, n) if c.lower_bound_s == "auto" else float(c.lower_bound_s)
+    coord = CoordinationParams(
+        agent_id=aid, neighbours=graph.neighbours(aid), n_agents=n,
+        vd_mps=mission.speed.vd_mps, along_m=a.along_m, mode=Mode(c.mode),
+        protocol=ProtocolKind(c.protocol), beta=c.beta, mu_m=c.mu_m, lower_bound_s=lb,
+        refresh_s=c.refresh_s if c.refresh_s is not None else math.inf,
+        gain=c.gain_per_s, vr_max_mps=c.vr_max_mps if c.vr_max_mps is not None else math.inf,
+        silence_timeout_s=(c.silence_timeout_s if c.silence_timeout_s is not None
+                           else math.inf),
+        query_timeout_s=c.query_timeout_s,
+    )
+    gains = FollowingGains(g.epsilon_m[0], g.epsilon_m[1], g.kp_per_s[0], g.kp_per_s[1],
+                           Feedforward(g.feedforward))
+    priors: tuple[tuple[int, float], ...] = ()
+    if all(b.gamma0_m is not None for b in mission.aircraft):
+        priors = tuple((b.id, b.gamma0_m - b.along_m) for b in mission.aircraft
+                       if b.id in coord.neighbours)
+    return AgentParams(
+        agent_id=aid, path=aircraft_path(mission, aid), altitude_m=a.altitude_m,
+        gains=gains, limits=airframe_limits(mission, aid), coordination=coord,
+        gamma0_m=a.gamma0_m, priors=priors, use_wind=g.use_wind,
+    )
+
+
+# --------------------------------------------------------------------------- loading
+def _suggest(key: str, allowed: list[str]) -> str:
+    near = difflib.get_close_matches(key, allowed, n=1, cutoff=0.5)
+    stem = re.sub(r"_(deg|rad|m|mps|s|ms|hz|per_s|fps|kts|ft|km|kmh)$", "", key)
+    near += [k for k in allowed if stem and k.startswith(stem + "_") and k not in near]
+    if near:
+        return f"; did you mean {near[0]!r}? (units are part of the key name)"
+    return f"; known keys: {', '.join(sorted(allowed))}" if allowed else ""
+
+
+def _model_at(loc: tuple[Any, ...]) -> type[BaseModel] | None:
+    """The schema class at a location, to list the keys allowed there."""
+    model: Any = Mission
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        if not (isinstance(model, type) and issubclass(model, BaseModel)):
+            return None
+        if part not in model.model_fields:
+            # a discriminated union tag (e.g. 'line') names the member
+            return _union_member(model, part)
+        ann = model.model_fields[part].annotation
+        model = _first_model(ann)
+    return model if isinstance(model, type) and issubclass(model, BaseModel) else None
+
+
+def _first_model(ann: Any) -> Any:
+    import typing
+    if isinstance(ann, type) and issubclass(ann, BaseModel):
+        return ann
+    for arg in typing.get_args(ann):
+        m = _first_model(arg)
+        if m is not None:
+            return m
+    return None
+
+
+def _union_member(model: Any, tag: str) -> Any:
+    for cls in (LinePath, CirclePath, RacetrackPath, LawnmowerPath, CompositeSpec,
+                LineSegment, ArcSegment, Topology):
+        fld = cls.model_fields.get("type")
+        if fld is not None and tag in str(fld.annotation):
+            return cls
+        if cls.__name__.lower().startswith(tag):
+            return cls
+    return None
+
+
+def _format_loc(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out or "(top level)"
+
+
+_UNIT_STRING = re.compile(r"^\s*[-+0-9.eE]+\s*[A-Za-z/°%]+\s*$")
+
+
+def _problems_from(err: ValidationError) -> list[Problem]:
+    out: list[Problem] = []
+    for e in err.errors():
+        loc = tuple(e["loc"])
+        # drop pydantic's union member tags from the path ('line', 'function-after', ...)
+        clean = tuple(p for p in loc if isinstance(p, int) or not (
+            p in ("line", "circle", "racetrack", "lawnmower", "composite", "LineSegment",
+                  "ArcSegment", "Topology", "constrained-float", "literal['auto']",
+                  "literal['complete','ring','chain','star']")
+            or str(p).startswith(("function-", "literal[", "union[", "tagged-union["))))
+        typ = e["type"]
+        msg = e["msg"]
+        if typ == "extra_forbidden":
+            key = str(clean[-1])
+            model = _model_at(loc[:-1])
+            allowed = list(model.model_fields) if model else []
+            msg = f"unknown key {key!r}{_suggest(key, allowed)}"
+        elif typ in ("float_parsing", "int_parsing", "float_type", "int_type") and \
+                isinstance(e.get("input"), str) and _UNIT_STRING.match(e["input"]):
+            msg = (f"expected a plain number, got {e['input']!r}: units are fixed by the key "
+                   f"name (e.g. _m, _mps, _deg, _s), not written in the value")
+        elif typ == "missing":
+            msg = "required field is missing"
+        elif typ == "value_error":
+            msg = msg.removeprefix("Value error, ")
+        problem = Problem(_format_loc(clean), msg)
+        if problem not in out:
+            out.append(problem)
+    return out
+
+
+def parse_mission(data: Any, source: str = "mission") -> Mission:
+    """Validate a mission given as plain data; raises :class:`MissionError` with every problem."""
+    if not isinstance(data, dict):
+        raise MissionError([Problem("(top level)", "a mission must be a mapping of keys")],
+                           source)
+    try:
+        mission = Mission.model_validate(data)
+    except ValidationError as err:
+        raise MissionError(_problems_from(err), source) from None
+    problems = _semantic_problems(mission)
+    if problems:
+        raise MissionError(problems, source)
+    return mission
+
+
+def _semantic_problems(m: Mission) -> list[Problem]:
+    """Checks that span fields: ids, topology, geometry, rates, airframes."""
+    out: list[Problem] = []
+    ids = [a.id for a in m.aircraft]
+    for k, aid in enumerate(ids):
+        if ids.index(aid) != k:
+            out.append(Problem(f"aircraft[{k}].id", f"id {aid} is used twice"))
+    if out:
+        return out
+    try:
+        ref = reference_path(m.path)
+    except P.PathError as exc:
+        return [Problem("path", str(exc))]
+    for k, a in enumerate(m.aircraft):
+        margin = P.offset_margin(ref, a.lateral_m)
+        if not margin > 1e-3:
+            out.append(Problem(f"aircraft[{k}].lateral_m",
+                               f"offset {a.lateral_m:g} m lies inside a turn of the path "
+                               f"(1 − κ·d = {margin:.3g}; the turn radius must exceed it)"))
+        if not known_airframe(a.airframe):
+            out.append(Problem(f"aircraft[{k}].airframe", f"unknown airframe {a.airframe!r}"))
+        else:
+            try:
+                airframe_limits(m, a.id)
+            except ValueError as exc:
+                out.append(Problem(f"aircraft[{k}].limits", str(exc)))
+    try:
+        graph = mission_graph(m)
+        if len(ids) > 1:
+            graph.check_connected()
+    except GraphError as exc:
+        out.append(Problem("coordination.topology", str(exc)))
+    period_us = 1_000_000 / m.guidance.rate_hz
+    if abs(period_us / 1000 - round(period_us / 1000)) > 1e-9:
+        out.append(Problem("guidance.rate_hz",
+                           f"{m.guidance.rate_hz:g} Hz gives a period of {period_us:g} µs; it "
+                           f"must be a whole number of milliseconds (MAVLink's time_boot_ms)"))
+    else:
+        dt_ratio = (1.0 / m.guidance.rate_hz) / m.model.unicycle.dt_s
+        if abs(dt_ratio - round(dt_ratio)) > 1e-9 or round(dt_ratio) < 1:
+            out.append(Problem("model.unicycle.dt_s",
+                               "the guidance period must be a whole number of unicycle steps"))
+        ratio = m.model.jsbsim.rate_hz / m.guidance.rate_hz
+        if m.model.default == "jsbsim" and (abs(ratio - round(ratio)) > 1e-9
+                                            or round(ratio) < 1):
+            out.append(Problem("model.jsbsim.rate_hz",
+                               f"must be a whole multiple of guidance.rate_hz "
+                               f"({m.model.jsbsim.rate_hz:g} / {m.guidance.rate_hz:g} = "
+                               f"{ratio:.4g})"))
+    c = m.coordination
+    if c.silence_timeout_s is not None and c.mode != "periodic":
+        if c.refresh_s is None or c.refresh_s >= c.silence_timeout_s:
+            out.append(Problem("coordination.silence_timeout_s",
+                               "a silence timeout needs a refresh_s shorter than it, or quiet "
+                               "neighbours are dropped"))
+    if c.vr_max_mps is not None and c.vr_max_mps >= m.speed.vd_mps:
+        out.append(Problem("coordination.vr_max_mps",
+                           "must be below speed.vd_mps (the virtual target would stop)"))
+    for k, a in enumerate(m.aircraft):
+        if a.start.airspeed_mps is None and a.airframe == "unicycle":
+            pass
+    return out
+
+
+def apply_overrides(data: dict, assignments: list[str]) -> dict:
+    """``key.sub[2].leaf=value`` assignments applied to raw mission data (values in YAML)."""
+    data = copy.deepcopy(data)
+    for item in assignments:
+        if "=" not in item:
+            raise MissionError([Problem(item, "an override must read key.path=value")])
+        key, _, raw = item.partition("=")
+        value = yaml.safe_load(raw)
+        parts = re.findall(r"[^.\[\]]+|\[\d+\]", key.strip())
+        if not parts:
+            raise MissionError([Problem(item, "empty key")])
+        node: Any = data
+        for k, part in enumerate(parts):
+            last = k == len(parts) - 1
+            if part.startswith("["):
+                idx = int(part[1:-1])
+                if not isinstance(node, list) or idx >= len(node):
+                    raise MissionError([Problem(key, f"no list element {idx} here")])
+                if last:
+                    node[idx] = value
+                else:
+                    node = node[idx]
+            else:
+                if not isinstance(node, dict):
+                    raise MissionError([Problem(key, f"{part!r} is not inside a mapping")])
+                if last:
+                    node[part] = value
+                else:
+                    node = node.setdefault(part, {})
+    return data
+
+
+def read_mission_data(path: str | FsPath) -> dict:
+    p = FsPath(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise MissionError([Problem("(file)", f"cannot read {p}: {exc.strerror}")], str(p))
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "(file)"
+        raise MissionError([Problem(where, f"not valid YAML: {getattr(exc, 'problem', exc)}")],
+                           str(p)) from None
+    if data is None:
+        raise MissionError([Problem("(file)", "the file is empty")], str(p))
+    return data
+
+
+def load_mission(path: str | FsPath, overrides: list[str] | None = None) -> Mission:
+    """Read, override and validate a mission file."""
+    data = read_mission_data(path)
+    if overrides:
+        data = apply_overrides(data, overrides)
+    return parse_mission(data, str(path))
+
+
+def default_mission_path() -> FsPath:
+    """``mission_configs/default.yaml``, shipped with the package."""
+    return FsPath(__file__).resolve().parents[1] / "mission_configs" / "default.yaml"

@@ -1,0 +1,152 @@
+"""The in-process team simulation (``cpf simulate``): every agent and vehicle in one process.
+
+Per guidance frame k (t = k · frame, integer microseconds, as the lockstep SITL does):
+deliver the coordination messages due (sent at frame k − 1 or earlier), then for each aircraft
+in id order: estimate → ``Agent.step`` → command to the vehicle, messages onto the bus; then
+advance every vehicle by one frame. No sockets; the agents are the ones a companion runs.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Callable, Protocol
+
+from cpf_guidance.bus import InMemoryBus, LinkFaults
+from cpf_guidance.core.agent import Agent
+from cpf_guidance.core.types import AutopilotCommand, VehicleEstimate, seconds
+from cpf_guidance.estimation import Estimator, noise_from_mission
+from cpf_guidance.mission import Mission, build_agent_params
+from cpf_guidance.models.unicycle import UnicycleParams, UnicycleState
+from cpf_guidance.models.vehicle import UnicycleVehicle
+from cpf_guidance.runfolder import RunOutcome, TeamLog, summarize, write_run_folder
+from cpf_guidance.seeding import rng
+
+__all__ = ["SimVehicle", "run_inprocess", "make_unicycle_team", "VEHICLE_FACTORIES"]
+
+
+class SimVehicle(Protocol):
+    """A simulated aircraft as the team runner drives it."""
+
+    aircraft_id: int
+    model_name: str
+
+    def estimate(self) -> VehicleEstimate: ...
+
+    def truth(self) -> dict[str, float]: ...
+
+    def apply(self, cmd: AutopilotCommand) -> None: ...
+
+    def advance(self, duration_us: int) -> None: ...
+
+    def outcome(self) -> str | None: ...
+
+
+def make_unicycle_team(mission: Mission) -> dict[int, SimVehicle]:
+    """One unicycle-plus-lag vehicle per aircraft, at the mission's start states."""
+    u = mission.model.unicycle
+    params = UnicycleParams(u.lambda_v, u.lambda_phi)
+    noise = noise_from_mission(mission.environment.noise)
+    frame_s = 1.0 / mission.guidance.rate_hz
+    team: dict[int, SimVehicle] = {}
+    for a in mission.aircraft:
+        v0 = a.start.airspeed_mps if a.start.airspeed_mps is not None else mission.speed.vd_mps
+        start = UnicycleState(a.start.north_m, a.start.east_m, math.radians(a.start.heading_deg),
+                              v0, 0.0)
+        est = Estimator(noise, rng(mission.seed, a.id, "estimation"), frame_s)
+        team[a.id] = UnicycleVehicle(a.id, start, params, u.dt_s, a.altitude_m, est)
+    return team
+
+
+def _jsbsim_team(mission: Mission) -> dict[int, SimVehicle]:
+    from cpf_guidance.sim.team import make_jsbsim_team  # imported only when asked for
+    return make_jsbsim_team(mission)
+
+
+VEHICLE_FACTORIES: dict[str, Callable[[Mission], dict[int, SimVehicle]]] = {
+    "unicycle": make_unicycle_team,
+    "jsbsim": _jsbsim_team,
+}
+
+_OUTCOMES = {o.value: o for o in RunOutcome}
+
+
+def run_inprocess(mission: Mission, model: str | None = None, out: Path | None = None, *,
+                  plots: bool = True, progress: bool = False
+                  ) -> tuple[dict, TeamLog]:
+    """Fly the whole team in this process; write the run folder if ``out`` is given.
+
+    Returns (summary, log). The summary's ``outcome`` says why the run ended.
+    """
+    model = model or mission.model.default
+    wall0 = time.perf_counter()
+    log = TeamLog(mission)
+    outcome, reason = RunOutcome.COMPLETED, ""
+    try:
+        vehicles = VEHICLE_FACTORIES[model](mission)
+    except Exception as exc:  # a failed trim names the aircraft; the run folder says so
+        if type(exc).__name__ != "TrimError":
+            raise
+        summary = summarize(log, model=model, transport="inproc",
+                            wall_s=time.perf_counter() - wall0,
+                            outcome=RunOutcome.TRIM_FAILED, reason=str(exc))
+        if out is not None:
+            write_run_folder(Path(out), log, summary, plots=False)
+        return summary, log
+    agents = {aid: Agent(build_agent_params(mission, aid)) for aid in sorted(vehicles)}
+    net = mission.network
+    bus = InMemoryBus(mission.frame_us,
+                      LinkFaults(net.loss, net.delay_s, net.jitter_s, net.duplicate, net.reorder),
+                      rng=rng(mission.seed, 0, "network"))
+    frame_us = mission.frame_us
+    n_frames = int(round(mission.session.duration_s * 1_000_000 / frame_us))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=n_frames, unit="frame", desc=f"{mission.name} [{model}]",
+                   mininterval=0.5, leave=False)
+    for k in range(n_frames):
+        t_us = k * frame_us
+        t_s = seconds(t_us)
+        inbox = bus.deliver(t_us)
+        for aid, agent in agents.items():
+            veh = vehicles[aid]
+            cmd, outgoing = agent.step(t_s, veh.estimate(), inbox.get(aid, []))
+            bus.send(t_us, aid, outgoing)
+            veh.apply(cmd)
+            log.add(aid, t_s, veh.truth(), agent.status, cmd.altitude_m)
+        failed = None
+        for aid, veh in vehicles.items():
+            veh.advance(frame_us)
+            why = veh.outcome()
+            if why is not None and failed is None:
+                failed = (aid, why)
+        if bar is not None and k % 50 == 0:
+            bar.update(50 if k else 1)
+        if failed is not None:
+            outcome = _OUTCOMES.get(failed[1], RunOutcome.NUMERICAL_FAILURE)
+            reason = f"aircraft {failed[0]}: {failed[1]} at t = {seconds((k + 1) * frame_us):.2f} s"
+            break
+    if bar is not None:
+        bar.close()
+    for aid, agent in agents.items():
+        c = agent.coord.counters
+        tot = log.totals[aid]
+        tot.events, tot.refreshes = c.events, c.refreshes
+        tot.messages_sent, tot.messages_received = c.messages_sent, c.messages_received
+        tot.exchanges = c.exchanges
+        tot.messages_rejected = sum(c.ignored.values())
+        tot.rejected_by_reason = dict(c.ignored)
+        tot.roll_saturated_s = agent.roll_saturated_s
+        tot.airspeed_saturated_s = agent.airspeed_saturated_s
+        tot.vr_saturated_s = c.vr_saturated_s
+        tot.dropped = list(c.dropped)
+        log.events[aid] = list(agent.coord.events)
+    summary = summarize(log, model=model, transport="inproc",
+                        wall_s=time.perf_counter() - wall0, outcome=outcome, reason=reason,
+                        extra={"network": {"sent": bus.sent, "lost": bus.lost,
+                                           "duplicated": bus.duplicated}})
+    if out is not None:
+        write_run_folder(Path(out), log, summary, plots=plots)
+    return summary, log
