@@ -627,8 +627,8 @@ def apply_overrides(data: dict, assignments: list[str]) -> dict:
         node: Any = data
         for k, part in enumerate(parts):
             last = k == len(parts) - 1
-            if part.startswith("["):
-                idx = int(part[1:-1])
+            if part.startswith("[") or (part.isdigit() and isinstance(node, list)):
+                idx = int(part.strip("[]"))
                 if not isinstance(node, list) or idx >= len(node):
                     raise MissionError([Problem(key, f"no list element {idx} here")])
                 if last:

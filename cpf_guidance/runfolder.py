@@ -243,8 +243,8 @@ def write_run_folder(out: Path, log: TeamLog, summary: dict[str, Any],
         w.writerow(["aircraft", "t_s", "kind", "q_m", "vr_mps", "theta_m"])
         for aid, evs in log.events.items():
             for e in evs:
-                w.writerow([aid, repr(e.t_s), int(e.kind), repr(e.q_m), repr(e.vr_mps),
-                            repr(e.theta_m)])
+                w.writerow([aid, _fmt(e.t_s), int(e.kind), _fmt(e.q_m), _fmt(e.vr_mps),
+                            _fmt(e.theta_m)])
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if plots:
         from cpf_guidance.report import draw_plots

@@ -165,6 +165,7 @@ class Coordinator:
         self.next_event_s = math.inf
         self._schedule_dirty = True
         self._pending_query: dict | None = None
+        self._rule_time = math.inf
         self._query_seq = 0
         self._reply_seq = 0
         self._outbox: list[Outbound] = []
@@ -259,14 +260,33 @@ class Coordinator:
         return rule_margin(self.q_ref, self.q(t_s), self.p.beta, self.p.mu_m)
 
     def _rule_due(self, t_s: float) -> bool:
+        """Self mode: the time scheduled in advance has come. Event mode: the rule holds no
+        longer at this instant, with the same 1 ns timing tolerance (a root that falls on a
+        frame boundary up to roundoff counts as reached in both modes)."""
         if self.p.mode is Mode.SELF:
             return t_s >= self._scheduled_rule_time(t_s) - TIME_TOL_S
-        return self.rule_margin(t_s) > 0.0
+        margin = self.rule_margin(t_s)
+        if margin > 0.0:
+            return True
+        slope = (1.0 + self.p.beta) * abs(self.xi())  # |d margin / dt| can be no larger
+        return margin > -slope * TIME_TOL_S and time_to_violation(
+            self.q_ref, self.q(t_s), self.xi(), self.p.beta, self.p.mu_m) <= TIME_TOL_S
 
     def _scheduled_rule_time(self, t_s: float) -> float:
+        """The first time at or after max(now, t_k + b_i) at which the rule is violated, from
+        what is known now (q is linear in t until the knowledge changes). Searching from the
+        end of the lower bound, rather than from now, makes the schedule fire exactly where a
+        check of the rule at every step after b_i would (the ``event`` mode)."""
         if self._schedule_dirty:
-            y = time_to_violation(self.q_ref, self.q(t_s), self.xi(), self.p.beta, self.p.mu_m)
-            self._rule_time = t_s + y
+            xi = self.xi()
+            # what is known now fixes q back to the newest stamp it rests on, so search from
+            # there: a violation that began between a neighbour's stamp and the arrival of its
+            # news is due now
+            since = min(t_s, max([self.t_k, *(v.stamp_s for _, v in self.active_views())]))
+            start = max(since, self.t_k + self.p.lower_bound_s)
+            q_start = self.q(t_s) + xi * (start - t_s)
+            y = time_to_violation(self.q_ref, q_start, xi, self.p.beta, self.p.mu_m)
+            self._rule_time = start + y
             self._schedule_dirty = False
         return self._rule_time
 

@@ -1,0 +1,25 @@
+# Quick start (each sets itself up in .venv on first use):
+#   make sitl    the main job: a headless multi-aircraft session on the default mission
+#   make test    the test suite
+PY ?= python3
+VENV := .venv
+STAMP := $(VENV)/.installed-stamp
+OUT ?= runs/default
+
+.PHONY: sitl test setup clean
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(VENV)/bin/pip install --quiet --disable-pip-version-check -e '.[test]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+sitl: $(STAMP)
+	$(VENV)/bin/cpf simulate mission_configs/paper_fig3.yaml --out $(OUT)
+
+test: $(STAMP)
+	$(VENV)/bin/python -m pytest -q
+
+clean:
+	rm -rf $(VENV) runs

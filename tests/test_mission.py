@@ -1,0 +1,111 @@
+"""Mission files: every error class gives a message that names the field and the reason."""
+
+import copy
+
+import pytest
+import yaml
+
+from cpf_guidance.mission import (
+    MissionError, apply_overrides, build_agent_params, load_mission, parse_mission,
+    read_mission_data,
+)
+
+BASE = read_mission_data("mission_configs/paper_fig3.yaml")
+
+
+def problems(data):
+    with pytest.raises(MissionError) as exc:
+        parse_mission(data)
+    return [(p.field, p.reason) for p in exc.value.problems]
+
+
+def edit(**changes):
+    data = copy.deepcopy(BASE)
+    return apply_overrides(data, [f"{k.replace('__', '.')}={yaml.safe_dump(v, default_flow_style=True).strip()}"
+                                  for k, v in changes.items()])
+
+
+def test_the_shipped_missions_load():
+    import glob
+    files = sorted(glob.glob("mission_configs/*.yaml"))
+    assert "mission_configs/paper_fig3.yaml" in files
+    for f in files:
+        load_mission(f)
+
+
+def test_disconnected_topology():
+    got = problems(edit(coordination__topology={"edges": [[1, 2]]}))
+    assert got == [("coordination.topology",
+                    "topology is disconnected: 2 separate groups (1,2 | 3)")]
+
+
+@pytest.mark.parametrize("beta", [0.0, 1.0, 1.5, -0.2])
+def test_beta_outside_the_open_unit_interval(beta):
+    got = problems(edit(coordination__beta=beta))
+    assert got == [("coordination.beta", f"beta must lie strictly between 0 and 1, got {beta}")]
+
+
+def test_offset_inside_a_turn_radius():
+    data = edit(path={"type": "circle", "radius_m": 25.0})
+    got = problems(data)
+    assert ("aircraft[2].lateral_m" in [f for f, _ in got])
+    reason = dict(got)["aircraft[2].lateral_m"]
+    assert "inside a turn" in reason and "30" in reason
+    # aircraft 1 (10 m) is fine on a 25 m circle
+    assert "aircraft[0].lateral_m" not in dict(got)
+
+
+def test_unknown_keys_and_wrong_units():
+    data = copy.deepcopy(BASE)
+    data["speed"] = {"vd_kts": 10}
+    data["aircraft"][0]["start"]["heading_rad"] = 0.1
+    data["guidance"]["wobble"] = 3
+    got = dict(problems(data))
+    assert "did you mean 'vd_mps'" in got["speed.vd_kts"]
+    assert "units are part of the key name" in got["speed.vd_kts"]
+    assert "did you mean 'heading_deg'" in got["aircraft[0].start.heading_rad"]
+    assert "unknown key 'wobble'" in got["guidance.wobble"]
+    assert "speed.vd_mps" in got and got["speed.vd_mps"] == "required field is missing"
+
+
+def test_a_unit_written_in_the_value():
+    got = dict(problems(edit(speed__vd_mps="5 knots")))
+    assert "units are fixed by the key name" in got["speed.vd_mps"]
+
+
+def test_every_problem_is_reported_at_once():
+    data = copy.deepcopy(BASE)
+    data["coordination"]["beta"] = 2
+    data["coordination"]["mu_m"] = -1
+    data["guidance"]["rate_hz"] = "fast"
+    got = dict(problems(data))
+    assert set(got) >= {"coordination.beta", "coordination.mu_m", "guidance.rate_hz"}
+
+
+def test_duplicate_ids_and_rates():
+    data = copy.deepcopy(BASE)
+    data["aircraft"][2]["id"] = 1
+    assert problems(data) == [("aircraft[2].id", "id 1 is used twice")]
+    got = dict(problems(edit(guidance__rate_hz=30)))
+    assert "whole number of milliseconds" in got["guidance.rate_hz"]
+
+
+def test_yaml_syntax_error_names_the_line(tmp_path):
+    p = tmp_path / "bad.yaml"
+    p.write_text("name: x\npath: {type: line\nspeed: 3\n")
+    with pytest.raises(MissionError) as exc:
+        load_mission(p)
+    assert exc.value.problems[0].field.startswith("line ")
+
+
+def test_overrides_and_agent_params():
+    m = parse_mission(edit(coordination__mu_m=0.01, aircraft__1__lateral_m=25.0))
+    # the override syntax with an index
+    m2 = load_mission("mission_configs/paper_fig3.yaml", ["aircraft[1].lateral_m=25",
+                                                          "coordination.mu_m=0.01"])
+    assert m2.aircraft[1].lateral_m == 25.0 and m2.coordination.mu_m == 0.01
+    p = build_agent_params(m2, 1)
+    assert p.coordination.neighbours == (2, 3)
+    assert p.coordination.lower_bound_s == pytest.approx((1 / 3) / (3 * (4 / 3)))
+    assert dict(p.priors) == {2: 2.0, 3: 4.0}
+    assert m.frame_us == 10_000
