@@ -73,3 +73,29 @@ def test_same_seed_same_summary_with_noise():
     c, xc = summary(12)
     assert a == b and np.array_equal(xa, xb)
     assert not np.array_equal(xa, xc)
+
+
+def test_query_protocol_reaches_consensus_and_counts_its_exchanges():
+    """The paper's protocol: 2|N_i| + 1 data exchanges per event (|N_i| queries, |N_i| replies,
+    one broadcast of q), none for the opening event; consensus as with the broadcast."""
+    s, _ = run("self", 0.01, **{"coordination.protocol": "query"})
+    assert s["formation"]["final_spread_m"] < 0.05
+    degree = {1: 2, 2: 1, 3: 1}
+    expected = sum((a["events"] - 1) * (2 * degree[a["id"]] + 1) + 1 for a in s["aircraft"])
+    assert sum(a["exchanges"] for a in s["aircraft"]) == expected
+    # every datagram sent is received (lossless bus), and queries cost more than broadcasts
+    assert sum(a["messages_sent"] for a in s["aircraft"]) == sum(
+        a["messages_received"] for a in s["aircraft"])
+    b, _ = run("self", 0.01)
+    assert s["totals"]["messages_sent"] > b["totals"]["messages_sent"]
+
+
+def test_refresh_bounds_staleness_under_loss():
+    """With 30 % loss and T_max = 1 s the team still converges (spread < 0.05 m) and no agent
+    goes longer than T_max (+ one step) without an update."""
+    s, log = run("self", 0.01, **{"network.loss": 0.3, "coordination.refresh_s": 1.0})
+    assert s["network"]["lost"] > 0
+    assert s["formation"]["final_spread_m"] < 0.05
+    for a in s["aircraft"]:
+        t = np.array([e.t_s for e in log.events[a["id"]]])
+        assert np.max(np.diff(t)) <= 1.0 + 0.01 + 1e-9
