@@ -1,0 +1,75 @@
+<?xml version="1.0"?>
+<!--
+  cpf-guidance MAVLink dialect: cooperative path following (CPF) coordination messages.
+
+  It includes ardupilotmega.xml (which includes common.xml), so one generated codec speaks
+  both ArduPlane's telemetry (WIND, id 168, is only in ardupilotmega.xml) and the
+  coordination messages below. Message ids 24000-24099 are outside every allocated range
+  (see NOTES-mavlink.md) and below 65536, so MESSAGE_INTERVAL can name them.
+
+  Conventions shared by the CPF_* messages:
+  - The sender is the MAVLink header's system id (the aircraft id of the mission).
+  - time_usec is the SENDER's autopilot clock (microseconds since its boot), not epoch.
+  - theta, v_r and q are double so that values cross the link bit-exactly: a SITL run
+    reproduces an in-process run bit-identically.
+  - target_system 0 means broadcast (every neighbour); target_component 0 means any.
+  - Leaving and rejoining coordination are CPF_EVENT flags (CPF_EVENT_FLAGS LEAVING and
+    REJOIN), not a message of their own: a leaving aircraft's last θ, v_r and sequence
+    number travel with the announcement, so neighbours drop it with a consistent state.
+
+  Generated into cpf_guidance/link/cpfmav.py by tools/gen_dialect.py; edit this file, then
+  regenerate (a test fails when the committed codec is out of date).
+-->
+<mavlink>
+  <include>ardupilotmega.xml</include>
+  <enums>
+    <enum name="CPF_EVENT_FLAGS" bitmask="true">
+      <description>Why a CPF_EVENT was sent (the flags field). Same bits as cpf_guidance.core.types.MessageKind.</description>
+      <entry value="1" name="CPF_EVENT_FLAGS_EVENT">
+        <description>The trigger rule fired (or a periodic update).</description>
+      </entry>
+      <entry value="2" name="CPF_EVENT_FLAGS_REFRESH">
+        <description>The refresh interval T_max elapsed without an event.</description>
+      </entry>
+      <entry value="4" name="CPF_EVENT_FLAGS_INITIAL">
+        <description>First announcement of the sender's state when it engages.</description>
+      </entry>
+      <entry value="8" name="CPF_EVENT_FLAGS_LEAVING">
+        <description>The sender leaves coordination (out of GUIDED, autopilot link lost); neighbours stop coordinating with it.</description>
+      </entry>
+      <entry value="16" name="CPF_EVENT_FLAGS_REJOIN">
+        <description>The sender is back after LEAVING; neighbours re-admit it.</description>
+      </entry>
+    </enum>
+  </enums>
+  <messages>
+    <message id="24000" name="CPF_EVENT">
+      <description>A coordination update broadcast at the sender's event: its coordination state theta = gamma - s, the correction v_r it holds from now on, and q at the event. A neighbour reconstructs theta_j(t) = theta + (v_d + v_r)(t - time_usec) from it.</description>
+      <field type="uint64_t" name="time_usec" units="us">Sender's autopilot time of the event (time since its boot).</field>
+      <field type="double" name="theta" units="m">Coordination state theta = gamma - s at the event, metres of the reference path.</field>
+      <field type="double" name="v_r" units="m/s">Coordination correction held from the event on, m/s of gamma.</field>
+      <field type="double" name="q" units="m">Disagreement q_i = sum over neighbours of (theta_i - theta_j) at the event.</field>
+      <field type="uint32_t" name="seq">Sender's event sequence number, increasing by one per update.</field>
+      <field type="uint8_t" name="flags" enum="CPF_EVENT_FLAGS" display="bitmask">Kind of update.</field>
+      <field type="uint8_t" name="target_system">Neighbour addressed, 0 for broadcast.</field>
+      <field type="uint8_t" name="target_component">Component addressed, 0 for any.</field>
+    </message>
+    <message id="24001" name="CPF_QUERY">
+      <description>The paper's query protocol: at its event the sender asks a neighbour for its current theta; answered with CPF_REPLY.</description>
+      <field type="uint64_t" name="time_usec" units="us">Sender's autopilot time of the query.</field>
+      <field type="uint32_t" name="seq">Sender's query sequence number.</field>
+      <field type="uint8_t" name="target_system">Neighbour asked.</field>
+      <field type="uint8_t" name="target_component">Component addressed, 0 for any.</field>
+    </message>
+    <message id="24002" name="CPF_REPLY">
+      <description>Answer to a CPF_QUERY: the replier's theta and held correction at time_usec.</description>
+      <field type="uint64_t" name="time_usec" units="us">Replier's autopilot time at which theta holds.</field>
+      <field type="double" name="theta" units="m">Replier's coordination state at time_usec.</field>
+      <field type="double" name="v_r" units="m/s">Replier's held coordination correction.</field>
+      <field type="uint32_t" name="query_seq">seq of the CPF_QUERY answered.</field>
+      <field type="uint32_t" name="seq">Replier's reply sequence number.</field>
+      <field type="uint8_t" name="target_system">System that asked.</field>
+      <field type="uint8_t" name="target_component">Component addressed, 0 for any.</field>
+    </message>
+  </messages>
+</mavlink>
