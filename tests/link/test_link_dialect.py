@@ -1,0 +1,76 @@
+"""The dialect and its committed, generated codec."""
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import pymavlink
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+XML = ROOT / "cpf_guidance" / "link" / "dialect" / "cpf.xml"
+CODEC = ROOT / "cpf_guidance" / "link" / "cpfmav.py"
+
+
+def _gen_tool():
+    spec = importlib.util.spec_from_file_location("gen_dialect", ROOT / "tools" / "gen_dialect.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_committed_codec_was_generated_from_this_xml():
+    gen = _gen_tool()
+    header = gen.parse_header(CODEC.read_text())
+    assert header is not None, "cpfmav.py lacks the generator's header: regenerate it"
+    sha, _version = header
+    assert sha == gen.xml_sha256(XML), "cpf.xml changed: run tools/gen_dialect.py"
+
+
+def test_committed_codec_is_what_the_generator_writes():
+    gen = _gen_tool()
+    committed = CODEC.read_text()
+    _, version = gen.parse_header(committed)
+    if version != pymavlink.__version__:
+        pytest.skip(f"codec generated with pymavlink {version}, {pymavlink.__version__} installed")
+    assert gen.generate_source(XML) == committed, "out of date: run tools/gen_dialect.py"
+
+
+def test_dialect_defines_cpf_messages_with_doubles():
+    from cpf_guidance.link import cpfmav
+
+    ev = cpfmav.MAVLink_cpf_event_message
+    assert (ev.id, cpfmav.MAVLink_cpf_query_message.id, cpfmav.MAVLink_cpf_reply_message.id) == (
+        24000, 24001, 24002)
+    assert dict(zip(ev.fieldnames, ev.fieldtypes)) == {
+        "time_usec": "uint64_t", "theta": "double", "v_r": "double", "q": "double",
+        "seq": "uint32_t", "flags": "uint8_t", "target_system": "uint8_t",
+        "target_component": "uint8_t"}
+    rep = cpfmav.MAVLink_cpf_reply_message
+    assert {f: t for f, t in zip(rep.fieldnames, rep.fieldtypes)}["theta"] == "double"
+    # ardupilotmega is included: ArduPlane's WIND and mode numbers come with it
+    assert cpfmav.MAVLINK_MSG_ID_WIND == 168
+    assert cpfmav.PLANE_MODE_GUIDED == 15
+    assert cpfmav.CPF_EVENT_FLAGS_LEAVING == 8
+
+
+def test_link_layer_leaves_pymavlink_global_state_alone():
+    code = (
+        "import sys\n"
+        "import cpf_guidance.link.codec, cpf_guidance.link.arduplane, cpf_guidance.link.udp\n"
+        "import cpf_guidance.link.telemetry\n"
+        "assert 'pymavlink.mavutil' not in sys.modules, 'mavutil imported'\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+    v20 = Path(pymavlink.__file__).parent / "dialects" / "v20"
+    assert not list(v20.glob("cpf*")), "something generated the dialect into pymavlink"
+
+
+def test_telemetry_is_free_of_pymavlink():
+    code = (
+        "import sys\n"
+        "import cpf_guidance.link.telemetry\n"
+        "assert not any(m.startswith('pymavlink') for m in sys.modules), 'telemetry imports pymavlink'\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
