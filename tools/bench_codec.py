@@ -40,11 +40,29 @@ KEY = bytes(range(32))
 
 def sample_state(t_us: int = 123_456_000) -> TelemetryInput:
     return TelemetryInput(
-        t_us=t_us, lat_deg=47.3977421, lon_deg=8.5455941, alt_msl_m=588.12, rel_alt_m=100.12,
-        vn_mps=18.3, ve_mps=-7.7, vd_mps=0.4, roll_rad=0.3, pitch_rad=0.05, yaw_rad=-0.4,
-        p_radps=0.01, q_radps=-0.02, r_radps=0.2, airspeed_mps=21.1, throttle_frac=0.6,
-        wind_n_mps=-3.0, wind_e_mps=1.5, wind_d_mps=0.1, north_m=1234.5, east_m=-88.2,
-        down_m=-100.1)
+        t_us=t_us,
+        lat_deg=47.3977421,
+        lon_deg=8.5455941,
+        alt_msl_m=588.12,
+        rel_alt_m=100.12,
+        vn_mps=18.3,
+        ve_mps=-7.7,
+        vd_mps=0.4,
+        roll_rad=0.3,
+        pitch_rad=0.05,
+        yaw_rad=-0.4,
+        p_radps=0.01,
+        q_radps=-0.02,
+        r_radps=0.2,
+        airspeed_mps=21.1,
+        throttle_frac=0.6,
+        wind_n_mps=-3.0,
+        wind_e_mps=1.5,
+        wind_d_mps=0.1,
+        north_m=1234.5,
+        east_m=-88.2,
+        down_m=-100.1,
+    )
 
 
 def hot_messages() -> dict[str, cpfmav.MAVLink_message]:
@@ -96,8 +114,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     n, rep = args.n, args.repeat
     print(f"python {sys.version.split()[0]}, best of {rep} x {n}; µs per message")
-    head = f"{'message':22s} | {'encode':>6s} {'decode':>6s} {'pymav':>6s} {'bytes':>5s} |" \
-           f" {'encode':>6s} {'decode':>6s} {'bytes':>5s}"
+    head = (
+        f"{'message':22s} | {'encode':>6s} {'decode':>6s} {'pymav':>6s} {'bytes':>5s} |"
+        f" {'encode':>6s} {'decode':>6s} {'bytes':>5s}"
+    )
     print(f"{'':22s} | {'plain':^26s} | {'signed':^20s}")
     print(head)
     print("-" * len(head))
@@ -108,8 +128,9 @@ def main(argv: list[str] | None = None) -> int:
     state = sample_state()
     q = best_us(lambda: quantize(state), n, rep)
     print(f"\ntelemetry.quantize (6 field sets): {q:.2f} µs")
-    params = PlaneParams(system_id=1, companion_system_ids=frozenset({191}),
-                         home=Home(47.397742, 8.545594, 488.0))
+    params = PlaneParams(
+        system_id=1, companion_system_ids=frozenset({191}), home=Home(47.397742, 8.545594, 488.0)
+    )
     ep = ArduPlaneEndpoint(params, state)
     companion, autopilot = LinkCodec(191, 191), LinkCodec(1, 1)
 
@@ -118,8 +139,11 @@ def main(argv: list[str] | None = None) -> int:
         return list(autopilot.decode_datagram(data).messages)
 
     # every 50 Hz frame, as a lockstep session asks
-    ep.step(state.t_us, state, received(*(set_message_interval(mid, 20_000, 1)
-                                          for mid in (30, 32, 33, 74))))
+    ep.step(
+        state.t_us,
+        state,
+        received(*(set_message_interval(mid, 20_000, 1) for mid in (30, 32, 33, 74))),
+    )
     cmd = received(set_attitude_target_roll(0.2, 0, 1))
     t = [state.t_us]
 

@@ -39,9 +39,10 @@ commands_logic.cpp, libraries/GCS_MAVLink/GCS_Common.cpp; see NOTES-mavlink.md):
   frames GLOBAL(_INT) (AMSL) and GLOBAL_RELATIVE_ALT(_INT) (above home); param3 the climb
   rate (0: as fast as possible).
 - MAV_CMD_DO_CHANGE_SPEED (178): GUIDED or AUTO only (else FAILED); airspeed within limits
-  (kept as whole cm/s, truncated, like ArduPlane's new_airspeed_cm) sends STATUSTEXT "Set airspeed N m/s" every time (this floods a link at guidance rate);
-  −2 restores the cruise airspeed; speed type 1 "Set groundspeed N"; throttle 1..100 %
-  accepted; otherwise FAILED.
+  (kept as whole cm/s, truncated, like ArduPlane's new_airspeed_cm) sends STATUSTEXT
+  "Set airspeed N m/s" every time (this floods a link at guidance rate); −2 restores the
+  cruise airspeed; speed type 1 "Set groundspeed N"; throttle 1..100 % accepted; otherwise
+  FAILED.
 - SET_MODE and MAV_CMD_DO_SET_MODE: needs MAV_MODE_FLAG_CUSTOM_MODE_ENABLED (else
   UNSUPPORTED); fixed-wing modes accepted, Q-modes/INITIALISING/unknown FAILED; setting the
   current mode again changes nothing. Entering a mode clears forced attitude, the guided
@@ -470,8 +471,15 @@ def _command_from_long(m: cpfmav.MAVLink_command_long_message) -> _Command:
         else cpfmav.MAV_FRAME_GLOBAL_RELATIVE_ALT
     )
     return _Command(
-        m.command, frame, m.param1, m.param2, m.param3, m.param4,
-        _to_int(m.param5, scale), _to_int(m.param6, scale), m.param7,
+        m.command,
+        frame,
+        m.param1,
+        m.param2,
+        m.param3,
+        m.param4,
+        _to_int(m.param5, scale),
+        _to_int(m.param6, scale),
+        m.param7,
     )
 
 
@@ -535,6 +543,14 @@ class ArduPlaneEndpoint:
         """Current stream interval of a message in µs (0: off)."""
         return self._intervals_us.get(message_id, 0)
 
+    def next_telemetry_due_us(self) -> int | None:
+        """Earliest time at which a stream is due (None: every stream off).
+
+        A real-time runner can sleep until then; a lockstep session steps every frame.
+        """
+        due = [self._next_due_us.get(m, self._t_us) for m, i in self._intervals_us.items() if i > 0]
+        return min(due) if due else None
+
     # -- stepping --------------------------------------------------------------------------
     def step(
         self,
@@ -558,8 +574,9 @@ class ArduPlaneEndpoint:
         out.extend(self._telemetry_due(state))
         return StepOutput(tuple(out), self._demand)
 
-    def set_mode(self, mode: PlaneMode, t_us: int | None = None,
-                 state: TelemetryInput | None = None) -> bool:
+    def set_mode(
+        self, mode: PlaneMode, t_us: int | None = None, state: TelemetryInput | None = None
+    ) -> bool:
         """Change mode as a pilot or a script would (True if the mode is valid).
 
         ``state`` (default: the last stepped state) fixes the guided or loiter point.
@@ -598,8 +615,11 @@ class ArduPlaneEndpoint:
         here = (state.lat_deg, state.lon_deg, state.alt_msl_m)
         clockwise = p.loiter_radius_m > 0
         if mode == PlaneMode.RTL:
-            self._nav_point = (p.home.lat_deg, p.home.lon_deg,
-                               p.home.alt_msl_m + p.rtl_altitude_rel_m)
+            self._nav_point = (
+                p.home.lat_deg,
+                p.home.lon_deg,
+                p.home.alt_msl_m + p.rtl_altitude_rel_m,
+            )
         else:
             self._nav_point = here
         self._nav_radius_m = abs(p.loiter_radius_m)
@@ -645,19 +665,39 @@ class ArduPlaneEndpoint:
             pitch = self._fresh(self._forced_pitch)
             throttle = self._fresh(self._forced_throttle)
             if roll is not None:
-                return VehicleDemand(mode, DemandSource.COMPANION, roll, None,
-                                     self._airspeed_target_mps, alt, climb, pitch, throttle)
+                return VehicleDemand(
+                    mode,
+                    DemandSource.COMPANION,
+                    roll,
+                    None,
+                    self._airspeed_target_mps,
+                    alt,
+                    climb,
+                    pitch,
+                    throttle,
+                )
             if p.lapse_loiter == LapseLoiter.CURRENT_POSITION and self._forced_roll is not None:
                 # re-centre once at the lapse, then keep that point
                 self._nav_point = (state.lat_deg, state.lon_deg, self._nav_point[2])
                 self._forced_roll = None
         elif mode in _WINGS_LEVEL_MODES:
-            return VehicleDemand(mode, DemandSource.WINGS_LEVEL, 0.0, None,
-                                 self._airspeed_target_mps, alt)
-        loiter = LoiterTarget(self._nav_point[0], self._nav_point[1], self._nav_radius_m,
-                              self._nav_clockwise)
-        return VehicleDemand(mode, DemandSource.LOITER, None, loiter, self._airspeed_target_mps,
-                             alt, climb, pitch, throttle)
+            return VehicleDemand(
+                mode, DemandSource.WINGS_LEVEL, 0.0, None, self._airspeed_target_mps, alt
+            )
+        loiter = LoiterTarget(
+            self._nav_point[0], self._nav_point[1], self._nav_radius_m, self._nav_clockwise
+        )
+        return VehicleDemand(
+            mode,
+            DemandSource.LOITER,
+            None,
+            loiter,
+            self._airspeed_target_mps,
+            alt,
+            climb,
+            pitch,
+            throttle,
+        )
 
     # -- message handling ------------------------------------------------------------------
     def _for_us(self, target_system: int, target_component: int | None = None) -> bool:
@@ -777,8 +817,10 @@ class ArduPlaneEndpoint:
             alt_cm = int(z * 100.0)
             if cmd.frame in (cpfmav.MAV_FRAME_GLOBAL, cpfmav.MAV_FRAME_GLOBAL_INT):
                 alt = alt_cm / 100.0
-            elif cmd.frame in (cpfmav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                               cpfmav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            elif cmd.frame in (
+                cpfmav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                cpfmav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            ):
                 alt = alt_cm / 100.0 + p.home.alt_msl_m
             else:
                 return MavResult.DENIED  # terrain frames: no terrain database here
@@ -828,8 +870,9 @@ class ArduPlaneEndpoint:
             return MavResult.DENIED
         return MavResult.UNSUPPORTED
 
-    def _do_change_speed(self, speed_type: float, speed: float, throttle: float,
-                         extra: list) -> MavResult:
+    def _do_change_speed(
+        self, speed_type: float, speed: float, throttle: float, extra: list
+    ) -> MavResult:
         p = self.params
         if not _finite(speed_type, speed):
             return MavResult.FAILED
@@ -858,8 +901,10 @@ class ArduPlaneEndpoint:
             return MavResult.FAILED
         if cmd.frame in (cpfmav.MAV_FRAME_GLOBAL, cpfmav.MAV_FRAME_GLOBAL_INT):
             alt = cmd.z
-        elif cmd.frame in (cpfmav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                           cpfmav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+        elif cmd.frame in (
+            cpfmav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            cpfmav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        ):
             alt = cmd.z + self.params.home.alt_msl_m
         else:
             return MavResult.DENIED

@@ -72,6 +72,7 @@ __all__ = [
     "SigningConfig",
     "DecodeResult",
     "CoordDecodeResult",
+    "LinkCounters",
     "LinkCodec",
     "coord_to_mavlink",
     "coord_from_mavlink",
@@ -396,7 +397,11 @@ class LinkCodec:
 # Core coordination types ⇄ CPF dialect
 # ---------------------------------------------------------------------------------------------
 _COORD_IDS = frozenset(
-    {cpfmav.MAVLINK_MSG_ID_CPF_EVENT, cpfmav.MAVLINK_MSG_ID_CPF_QUERY, cpfmav.MAVLINK_MSG_ID_CPF_REPLY}
+    {
+        cpfmav.MAVLINK_MSG_ID_CPF_EVENT,
+        cpfmav.MAVLINK_MSG_ID_CPF_QUERY,
+        cpfmav.MAVLINK_MSG_ID_CPF_REPLY,
+    }
 )
 
 
@@ -494,7 +499,9 @@ _PART_FIELDS: dict[type, tuple[str, ...]] = {
 _ID_TO_PART: dict[int, type] = {cls.id: part for part, cls in _PART_TO_CLASS.items()}
 
 
-def telemetry_to_mavlink(part: TelemetryPart | TelemetryFrame) -> MAVLinkMessage | list[MAVLinkMessage]:
+def telemetry_to_mavlink(
+    part: TelemetryPart | TelemetryFrame,
+) -> MAVLinkMessage | list[MAVLinkMessage]:
     """The MAVLink message of a telemetry field set (a list, in frame order, for a whole frame)."""
     if isinstance(part, TelemetryFrame):
         return [telemetry_to_mavlink(p) for p in part.parts()]  # type: ignore[misc]
@@ -536,9 +543,17 @@ def set_attitude_target_roll(
 
 
 def _command_int(
-    command: int, target_system: int, target_component: int, frame: int = 0,
-    p1: float = 0.0, p2: float = 0.0, p3: float = 0.0, p4: float = 0.0,
-    x: int = 0, y: int = 0, z: float = 0.0,
+    command: int,
+    target_system: int,
+    target_component: int,
+    frame: int = 0,
+    p1: float = 0.0,
+    p2: float = 0.0,
+    p3: float = 0.0,
+    p4: float = 0.0,
+    x: int = 0,
+    y: int = 0,
+    z: float = 0.0,
 ) -> MAVLinkMessage:
     return cpfmav.MAVLink_command_int_message(
         target_system, target_component, frame, command, 0, 0, p1, p2, p3, p4, x, y, z
@@ -550,8 +565,12 @@ def guided_change_speed(
 ) -> MAVLinkMessage:
     """COMMAND_INT MAV_CMD_GUIDED_CHANGE_SPEED (airspeed; accel 0 = as fast as possible)."""
     return _command_int(
-        cpfmav.MAV_CMD_GUIDED_CHANGE_SPEED, target_system, target_component,
-        p1=float(cpfmav.SPEED_TYPE_AIRSPEED), p2=airspeed_mps, p3=accel_mps2,
+        cpfmav.MAV_CMD_GUIDED_CHANGE_SPEED,
+        target_system,
+        target_component,
+        p1=float(cpfmav.SPEED_TYPE_AIRSPEED),
+        p2=airspeed_mps,
+        p3=accel_mps2,
     )
 
 
@@ -564,8 +583,12 @@ def guided_change_altitude(
 ) -> MAVLinkMessage:
     """COMMAND_INT MAV_CMD_GUIDED_CHANGE_ALTITUDE (above home by default; rate 0 = max)."""
     return _command_int(
-        cpfmav.MAV_CMD_GUIDED_CHANGE_ALTITUDE, target_system, target_component,
-        frame=frame, p3=climb_rate_mps, z=altitude_m,
+        cpfmav.MAV_CMD_GUIDED_CHANGE_ALTITUDE,
+        target_system,
+        target_component,
+        frame=frame,
+        p3=climb_rate_mps,
+        z=altitude_m,
     )
 
 
@@ -574,8 +597,17 @@ def set_message_interval(
 ) -> MAVLinkMessage:
     """COMMAND_LONG MAV_CMD_SET_MESSAGE_INTERVAL (−1: stop, 0: default rate)."""
     return cpfmav.MAVLink_command_long_message(
-        target_system, target_component, cpfmav.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-        float(message_id), float(interval_us), 0.0, 0.0, 0.0, 0.0, 0.0,
+        target_system,
+        target_component,
+        cpfmav.MAV_CMD_SET_MESSAGE_INTERVAL,
+        0,
+        float(message_id),
+        float(interval_us),
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
     )
 
 

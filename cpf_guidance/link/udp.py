@@ -169,8 +169,13 @@ class DatagramSocket:
             self.send_errors += 1
             return False
         except OSError as exc:
-            if exc.errno in (errno.ENOBUFS, errno.EAGAIN, errno.ECONNREFUSED, errno.EHOSTUNREACH,
-                             errno.ENETUNREACH):
+            if exc.errno in (
+                errno.ENOBUFS,
+                errno.EAGAIN,
+                errno.ECONNREFUSED,
+                errno.EHOSTUNREACH,
+                errno.ENETUNREACH,
+            ):
                 self.send_errors += 1
                 return False
             raise

@@ -33,12 +33,23 @@ class FakePlane:
         vn = self.airspeed_mps * math.cos(self.yaw_rad)
         ve = self.airspeed_mps * math.sin(self.yaw_rad)
         return TelemetryInput(
-            t_us=self.t_us, lat_deg=lat, lon_deg=lon, alt_msl_m=self.alt_msl_m,
-            rel_alt_m=self.alt_msl_m - HOME[2], vn_mps=vn, ve_mps=ve, vd_mps=0.0,
-            roll_rad=self.roll_rad, pitch_rad=0.02, yaw_rad=self.yaw_rad,
+            t_us=self.t_us,
+            lat_deg=lat,
+            lon_deg=lon,
+            alt_msl_m=self.alt_msl_m,
+            rel_alt_m=self.alt_msl_m - HOME[2],
+            vn_mps=vn,
+            ve_mps=ve,
+            vd_mps=0.0,
+            roll_rad=self.roll_rad,
+            pitch_rad=0.02,
+            yaw_rad=self.yaw_rad,
             r_radps=G * math.tan(self.roll_rad) / self.airspeed_mps,
-            airspeed_mps=self.airspeed_mps, throttle_frac=0.55,
-            north_m=self.north_m, east_m=self.east_m, down_m=-(self.alt_msl_m - HOME[2]),
+            airspeed_mps=self.airspeed_mps,
+            throttle_frac=0.55,
+            north_m=self.north_m,
+            east_m=self.east_m,
+            down_m=-(self.alt_msl_m - HOME[2]),
         )
 
     def fly(self, demand: VehicleDemand, dt_us: int) -> None:

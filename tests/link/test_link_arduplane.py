@@ -9,12 +9,23 @@ from link_fakes import HOME, FakePlane
 
 from cpf_guidance.link import cpfmav
 from cpf_guidance.link.arduplane import (
-    ArduPlaneEndpoint, DemandSource, Home, LapseLoiter, MavResult, PlaneMode, PlaneParams,
-    base_mode, loiter_roll_rad,
+    ArduPlaneEndpoint,
+    DemandSource,
+    Home,
+    LapseLoiter,
+    MavResult,
+    PlaneMode,
+    PlaneParams,
+    base_mode,
+    loiter_roll_rad,
 )
 from cpf_guidance.link.codec import (
-    LinkCodec, guided_change_altitude, guided_change_speed, set_attitude_target_roll,
-    set_message_interval, set_mode,
+    LinkCodec,
+    guided_change_altitude,
+    guided_change_speed,
+    set_attitude_target_roll,
+    set_message_interval,
+    set_mode,
 )
 from cpf_guidance.link.telemetry import geodetic_to_local_ne
 
@@ -24,10 +35,16 @@ DT = 20_000  # 50 Hz frames
 
 
 def params(**kw) -> PlaneParams:
-    base = dict(system_id=SYS, companion_system_ids=frozenset({COMPANION}),
-                home=Home(*HOME), airspeed_min_mps=14.0, airspeed_max_mps=28.0,
-                airspeed_cruise_mps=20.0, roll_limit_rad=math.radians(40.0),
-                loiter_radius_m=150.0)
+    base = dict(
+        system_id=SYS,
+        companion_system_ids=frozenset({COMPANION}),
+        home=Home(*HOME),
+        airspeed_min_mps=14.0,
+        airspeed_max_mps=28.0,
+        airspeed_cruise_mps=20.0,
+        roll_limit_rad=math.radians(40.0),
+        loiter_radius_m=150.0,
+    )
     base.update(kw)
     return PlaneParams(**base)
 
@@ -84,19 +101,39 @@ def test_heartbeat_looks_like_arduplane_in_guided():
     rig = Rig()
     hb = next(m for m in rig.step().messages if m.get_type() == "HEARTBEAT")
     assert (hb.type, hb.autopilot, hb.custom_mode, hb.base_mode, hb.system_status) == (
-        cpfmav.MAV_TYPE_FIXED_WING, cpfmav.MAV_AUTOPILOT_ARDUPILOTMEGA, 15, 217,
-        cpfmav.MAV_STATE_ACTIVE)
+        cpfmav.MAV_TYPE_FIXED_WING,
+        cpfmav.MAV_AUTOPILOT_ARDUPILOTMEGA,
+        15,
+        217,
+        cpfmav.MAV_STATE_ACTIVE,
+    )
     assert base_mode(PlaneMode.MANUAL, armed=False, stick_mixing=False) == 1 | 64
     assert base_mode(PlaneMode.FBWA, armed=True) == 1 | 16 | 64 | 128
 
 
 def test_default_streams_and_rates():
     rig = Rig()
-    counts = {t: types(rig.run(2.0)).count(t) for t in (
-        "HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD", "LOCAL_POSITION_NED",
-        "SYSTEM_TIME", "WIND")}
-    assert counts == {"HEARTBEAT": 2, "GLOBAL_POSITION_INT": 8, "ATTITUDE": 8, "VFR_HUD": 8,
-                      "LOCAL_POSITION_NED": 8, "SYSTEM_TIME": 2, "WIND": 2}
+    counts = {
+        t: types(rig.run(2.0)).count(t)
+        for t in (
+            "HEARTBEAT",
+            "GLOBAL_POSITION_INT",
+            "ATTITUDE",
+            "VFR_HUD",
+            "LOCAL_POSITION_NED",
+            "SYSTEM_TIME",
+            "WIND",
+        )
+    }
+    assert counts == {
+        "HEARTBEAT": 2,
+        "GLOBAL_POSITION_INT": 8,
+        "ATTITUDE": 8,
+        "VFR_HUD": 8,
+        "LOCAL_POSITION_NED": 8,
+        "SYSTEM_TIME": 2,
+        "WIND": 2,
+    }
 
 
 def test_set_message_interval_like_arduplane():
@@ -112,14 +149,16 @@ def test_set_message_interval_like_arduplane():
     assert rig.ep.interval_us(gpi) == 250_000
     rig.command(set_message_interval(gpi, 1500, SYS))  # whole ms, as ArduPilot
     assert rig.ep.interval_us(gpi) == 1000
+    assert rig.ep.next_telemetry_due_us() == rig.plane.t_us - DT + 1000  # 1 ms after the step
     ack, _ = rig.command(set_message_interval(cpfmav.MAVLINK_MSG_ID_RAW_IMU, 20_000, SYS))
     assert ack.result == MavResult.FAILED
 
 
 def test_get_and_request_message():
     rig = Rig()
-    ack, other = rig.command(command_long(cpfmav.MAV_CMD_GET_MESSAGE_INTERVAL,
-                                          float(cpfmav.MAVLINK_MSG_ID_ATTITUDE)))
+    ack, other = rig.command(
+        command_long(cpfmav.MAV_CMD_GET_MESSAGE_INTERVAL, float(cpfmav.MAVLINK_MSG_ID_ATTITUDE))
+    )
     (mi,) = [m for m in other if m.get_type() == "MESSAGE_INTERVAL"]
     assert ack.result == MavResult.ACCEPTED and (mi.message_id, mi.interval_us) == (30, 250_000)
     rig.run(0.1)  # off the stream's schedule
@@ -145,8 +184,9 @@ def test_roll_only_attitude_target_leaves_altitude_and_airspeed():
 def test_type_mask_semantics():
     rig = Rig()
     q = [math.cos(0.1), math.sin(0.1), 0.0, 0.0]
-    all_angles = cpfmav.MAVLink_set_attitude_target_message(0, SYS, COMP, 0b01111110, q,
-                                                            0, 0, 0, 0.7)
+    all_angles = cpfmav.MAVLink_set_attitude_target_message(
+        0, SYS, COMP, 0b01111110, q, 0, 0, 0, 0.7
+    )
     rig.send(all_angles)
     d = rig.step().demand
     assert d.roll_rad == pytest.approx(0.2, abs=2e-4)  # whole centidegrees, truncated
@@ -157,7 +197,9 @@ def test_type_mask_semantics():
     assert rig.step().demand.throttle_frac == pytest.approx(0.7)
     none = cpfmav.MAVLink_set_attitude_target_message(0, SYS, COMP, 0xFF, q, 0, 0, 0, 0.0)
     fresh = ArduPlaneEndpoint(params(), rig.plane.state())
-    assert fresh.step(rig.plane.t_us, rig.plane.state(), [none]).demand.source == DemandSource.LOITER
+    assert (
+        fresh.step(rig.plane.t_us, rig.plane.state(), [none]).demand.source == DemandSource.LOITER
+    )
 
 
 def test_roll_lapses_after_three_seconds_to_the_guided_point():
@@ -170,7 +212,11 @@ def test_roll_lapses_after_three_seconds_to_the_guided_point():
     d = rig.step().demand  # exactly 3 s after the command
     assert d.source == DemandSource.LOITER
     assert (d.loiter.lat_deg, d.loiter.lon_deg, d.loiter.radius_m, d.loiter.clockwise) == (
-        start.lat_deg, start.lon_deg, 150.0, True)
+        start.lat_deg,
+        start.lon_deg,
+        150.0,
+        True,
+    )
     assert d.altitude_msl_m == start.alt_msl_m
 
 
@@ -181,8 +227,12 @@ def test_lapse_variant_loiters_where_the_aircraft_is():
     here = rig.plane.state()
     d = rig.step().demand
     assert d.source == DemandSource.LOITER
-    assert math.hypot(*geodetic_to_local_ne(d.loiter.lat_deg, d.loiter.lon_deg,
-                                            here.lat_deg, here.lon_deg)) < 1.0
+    assert (
+        math.hypot(
+            *geodetic_to_local_ne(d.loiter.lat_deg, d.loiter.lon_deg, here.lat_deg, here.lon_deg)
+        )
+        < 1.0
+    )
 
 
 def test_fake_plane_captures_the_guided_loiter_circle():
@@ -222,8 +272,9 @@ def test_guided_change_speed():
     assert ack.result == MavResult.ACCEPTED and rig.ep.demand.airspeed_mps == 24.0
     assert rig.command(guided_change_speed(40.0, SYS))[0].result == MavResult.FAILED
     assert rig.ep.demand.airspeed_mps == 24.0
-    bad_type = cpfmav.MAVLink_command_int_message(SYS, COMP, 0, cpfmav.MAV_CMD_GUIDED_CHANGE_SPEED,
-                                                  0, 0, 1.0, 20.0, 0, 0, 0, 0, 0)
+    bad_type = cpfmav.MAVLink_command_int_message(
+        SYS, COMP, 0, cpfmav.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 0, 1.0, 20.0, 0, 0, 0, 0, 0
+    )
     assert rig.command(bad_type)[0].result == MavResult.DENIED
     ack, _ = rig.command(guided_change_speed(20.0, SYS, accel_mps2=1.0))  # slewed from now
     assert rig.ep.demand.airspeed_mps == 24.0
@@ -241,7 +292,8 @@ def test_do_change_speed_sends_statustext():
     ack, other = rig.command(command_long(cpfmav.MAV_CMD_DO_CHANGE_SPEED, 0.0, 15.7, -1.0))
     assert ack.result == MavResult.ACCEPTED
     assert [(m.get_type(), m.text) for m in other if m.get_type() == "STATUSTEXT"] == [
-        ("STATUSTEXT", "Set airspeed 15 m/s")]
+        ("STATUSTEXT", "Set airspeed 15 m/s")
+    ]
     assert rig.ep.demand.airspeed_mps == 15.69  # float32 15.7 -> int32 cm, as ArduPlane
     ack, other = rig.command(command_long(cpfmav.MAV_CMD_DO_CHANGE_SPEED, 0.0, 99.0, -1.0))
     assert ack.result == MavResult.FAILED and "STATUSTEXT" not in types(other)
@@ -298,8 +350,11 @@ def test_set_mode_results():
     assert hb.custom_mode == PlaneMode.FBWA
     rig.command(set_mode(PlaneMode.RTL, SYS))
     d = rig.ep.demand
-    assert (d.loiter.lat_deg, d.loiter.lon_deg, d.altitude_msl_m) == (HOME[0], HOME[1],
-                                                                      HOME[2] + 100.0)
+    assert (d.loiter.lat_deg, d.loiter.lon_deg, d.altitude_msl_m) == (
+        HOME[0],
+        HOME[1],
+        HOME[2] + 100.0,
+    )
 
 
 def test_reentering_guided_keeps_targets_and_leaving_clears_them():
@@ -324,8 +379,20 @@ def test_reposition_moves_the_guided_point():
     rig = Rig()
     lat, lon = 47.40, 8.55
     cmd = cpfmav.MAVLink_command_int_message(
-        SYS, COMP, cpfmav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, cpfmav.MAV_CMD_DO_REPOSITION, 0, 0,
-        -1.0, 0.0, 300.0, 1.0, int(lat * 1e7), int(lon * 1e7), 120.0)
+        SYS,
+        COMP,
+        cpfmav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        cpfmav.MAV_CMD_DO_REPOSITION,
+        0,
+        0,
+        -1.0,
+        0.0,
+        300.0,
+        1.0,
+        int(lat * 1e7),
+        int(lon * 1e7),
+        120.0,
+    )
     assert rig.command(cmd)[0].result == MavResult.ACCEPTED
     d = rig.ep.demand
     assert d.loiter.lat_deg == pytest.approx(lat) and d.loiter.radius_m == 300.0
@@ -334,10 +401,14 @@ def test_reposition_moves_the_guided_point():
 
 def test_arm_disarm():
     rig = Rig()
-    assert rig.command(command_long(cpfmav.MAV_CMD_COMPONENT_ARM_DISARM, 0.0))[0].result == \
-        MavResult.FAILED  # in flight
-    assert rig.command(command_long(cpfmav.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 21196.0))[0]\
-        .result == MavResult.ACCEPTED
+    assert (
+        rig.command(command_long(cpfmav.MAV_CMD_COMPONENT_ARM_DISARM, 0.0))[0].result
+        == MavResult.FAILED
+    )  # in flight
+    assert (
+        rig.command(command_long(cpfmav.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 21196.0))[0].result
+        == MavResult.ACCEPTED
+    )
     assert not rig.ep.armed
 
 
@@ -359,16 +430,22 @@ def test_only_the_companion_is_obeyed():
 
 def test_unknown_command_is_unsupported():
     rig = Rig()
-    assert rig.command(command_long(cpfmav.MAV_CMD_GUIDED_CHANGE_HEADING, 1.0, 90.0))[0]\
-        .result == MavResult.UNSUPPORTED
+    assert (
+        rig.command(command_long(cpfmav.MAV_CMD_GUIDED_CHANGE_HEADING, 1.0, 90.0))[0].result
+        == MavResult.UNSUPPORTED
+    )
     assert rig.command(command_long(31337))[0].result == MavResult.UNSUPPORTED
 
 
 @settings(max_examples=150, deadline=None)
-@given(st.integers(0, 65535), st.lists(st.floats(allow_nan=True, allow_infinity=True, width=32),
-                                       min_size=7, max_size=7),
-       st.integers(-(2**31), 2**31 - 1), st.integers(-(2**31), 2**31 - 1),
-       st.integers(0, 255), st.booleans())
+@given(
+    st.integers(0, 65535),
+    st.lists(st.floats(allow_nan=True, allow_infinity=True, width=32), min_size=7, max_size=7),
+    st.integers(-(2**31), 2**31 - 1),
+    st.integers(-(2**31), 2**31 - 1),
+    st.integers(0, 255),
+    st.booleans(),
+)
 def test_every_command_gets_exactly_one_ack(cmd, p, x, y, frame, as_int):
     rig = Rig()
     if as_int:
@@ -398,7 +475,10 @@ def test_lockstep_runs_are_identical():
     wire_b, plane_b = scripted_run()
     assert wire_a == wire_b
     assert (plane_a.north_m, plane_a.east_m, plane_a.yaw_rad) == (
-        plane_b.north_m, plane_b.east_m, plane_b.yaw_rad)
+        plane_b.north_m,
+        plane_b.east_m,
+        plane_b.yaw_rad,
+    )
 
 
 def test_time_must_not_go_backwards():

@@ -8,13 +8,26 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cpf_guidance.core.types import (
-    CoordUpdate, MessageKind, Outbound, StateQuery, StateReply, micros, seconds,
+    CoordUpdate,
+    MessageKind,
+    Outbound,
+    StateQuery,
+    StateReply,
+    micros,
+    seconds,
 )
 from cpf_guidance.link import cpfmav
 from cpf_guidance.link.codec import (
-    LinkCodec, Reject, SigningConfig, coord_from_mavlink, coord_to_mavlink,
-    set_attitude_target_roll, signing_timestamp_from_unix_us, telemetry_from_mavlink,
-    telemetry_to_mavlink, ROLL_ONLY_TYPE_MASK,
+    LinkCodec,
+    Reject,
+    SigningConfig,
+    coord_from_mavlink,
+    coord_to_mavlink,
+    set_attitude_target_roll,
+    signing_timestamp_from_unix_us,
+    telemetry_from_mavlink,
+    telemetry_to_mavlink,
+    ROLL_ONLY_TYPE_MASK,
 )
 from cpf_guidance.link.arduplane import roll_from_quaternion_rad
 from cpf_guidance.link.telemetry import TelemetryInput, quantize
@@ -78,8 +91,11 @@ def test_time_goes_through_integer_microseconds(t_us):
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
 def test_non_finite_coordination_values_are_rejected(bad):
     tx, rx = LinkCodec(3), LinkCodec(4)
-    for m in (CoordUpdate(3, 1.0, bad, 0.0, 0.0, 1), CoordUpdate(3, 1.0, 0.0, 0.0, bad, 1),
-              StateReply(3, 1.0, 0.0, bad, 1, 2)):
+    for m in (
+        CoordUpdate(3, 1.0, bad, 0.0, 0.0, 1),
+        CoordUpdate(3, 1.0, 0.0, 0.0, bad, 1),
+        StateReply(3, 1.0, 0.0, bad, 1, 2),
+    ):
         res = rx.decode_coordination(tx.encode_coord(m))
         assert res.messages == () and res.rejects == (Reject.NOT_FINITE,)
     assert rx.counters.rejects[Reject.NOT_FINITE] == 3
@@ -143,11 +159,29 @@ def test_forged_long_header_does_not_swallow_good_frames():
 
 def test_telemetry_crosses_the_wire_unchanged():
     state = TelemetryInput(
-        t_us=123_456_789, lat_deg=47.3977421, lon_deg=8.5455941, alt_msl_m=588.123,
-        rel_alt_m=100.123, vn_mps=18.3, ve_mps=-7.77, vd_mps=0.41, roll_rad=0.3,
-        pitch_rad=0.05, yaw_rad=-0.4, p_radps=0.01, q_radps=-0.02, r_radps=0.2,
-        airspeed_mps=21.1, throttle_frac=0.61, wind_n_mps=-3.0, wind_e_mps=1.5,
-        wind_d_mps=0.2, north_m=1234.5, east_m=-88.25, down_m=-100.123)
+        t_us=123_456_789,
+        lat_deg=47.3977421,
+        lon_deg=8.5455941,
+        alt_msl_m=588.123,
+        rel_alt_m=100.123,
+        vn_mps=18.3,
+        ve_mps=-7.77,
+        vd_mps=0.41,
+        roll_rad=0.3,
+        pitch_rad=0.05,
+        yaw_rad=-0.4,
+        p_radps=0.01,
+        q_radps=-0.02,
+        r_radps=0.2,
+        airspeed_mps=21.1,
+        throttle_frac=0.61,
+        wind_n_mps=-3.0,
+        wind_e_mps=1.5,
+        wind_d_mps=0.2,
+        north_m=1234.5,
+        east_m=-88.25,
+        down_m=-100.123,
+    )
     frame = quantize(state, unix_epoch_us=1_700_000_000_000_000)
     tx, rx = LinkCodec(1), LinkCodec(255)
     data = b"".join(tx.encode(m) for m in telemetry_to_mavlink(frame))
@@ -165,8 +199,10 @@ def test_roll_command_message():
 
 # -- signing -------------------------------------------------------------------------------
 def signed_pair(**kw):
-    return (LinkCodec(3, 191, SigningConfig(KEY, T0, link_id=1, **kw)),
-            LinkCodec(4, 191, SigningConfig(KEY, T0, link_id=2, **kw)))
+    return (
+        LinkCodec(3, 191, SigningConfig(KEY, T0, link_id=1, **kw)),
+        LinkCodec(4, 191, SigningConfig(KEY, T0, link_id=2, **kw)),
+    )
 
 
 MSG = CoordUpdate(3, 5.0, 1.0, 0.25, -2.0, 1)
@@ -236,6 +272,7 @@ def test_signing_is_deterministic_and_follows_the_sim_clock():
             tx.advance_signing_clock(k * 20_000)
             out.append(tx.encode_coord(CoordUpdate(3, seconds(k * 20_000), k, 0.0, 0.0, k)))
         return out, tx.signing_timestamp
+
     a, ts = run()
     b, _ = run()
     assert a == b

@@ -42,13 +42,22 @@ def test_dialect_defines_cpf_messages_with_doubles():
 
     ev = cpfmav.MAVLink_cpf_event_message
     assert (ev.id, cpfmav.MAVLink_cpf_query_message.id, cpfmav.MAVLink_cpf_reply_message.id) == (
-        24000, 24001, 24002)
-    assert dict(zip(ev.fieldnames, ev.fieldtypes)) == {
-        "time_usec": "uint64_t", "theta": "double", "v_r": "double", "q": "double",
-        "seq": "uint32_t", "flags": "uint8_t", "target_system": "uint8_t",
-        "target_component": "uint8_t"}
+        24000,
+        24001,
+        24002,
+    )
+    assert dict(zip(ev.fieldnames, ev.fieldtypes, strict=True)) == {
+        "time_usec": "uint64_t",
+        "theta": "double",
+        "v_r": "double",
+        "q": "double",
+        "seq": "uint32_t",
+        "flags": "uint8_t",
+        "target_system": "uint8_t",
+        "target_component": "uint8_t",
+    }
     rep = cpfmav.MAVLink_cpf_reply_message
-    assert {f: t for f, t in zip(rep.fieldnames, rep.fieldtypes)}["theta"] == "double"
+    assert {f: t for f, t in zip(rep.fieldnames, rep.fieldtypes, strict=True)}["theta"] == "double"
     # ardupilotmega is included: ArduPlane's WIND and mode numbers come with it
     assert cpfmav.MAVLINK_MSG_ID_WIND == 168
     assert cpfmav.PLANE_MODE_GUIDED == 15
@@ -71,6 +80,6 @@ def test_telemetry_is_free_of_pymavlink():
     code = (
         "import sys\n"
         "import cpf_guidance.link.telemetry\n"
-        "assert not any(m.startswith('pymavlink') for m in sys.modules), 'telemetry imports pymavlink'\n"
+        "assert not any(m.startswith('pymavlink') for m in sys.modules), 'imports pymavlink'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)

@@ -17,8 +17,9 @@ def good_frames(codec: LinkCodec, n: int) -> list[bytes]:
         if k % 3 == 2:
             out.append(codec.encode(cpfmav.MAVLink_heartbeat_message(1, 3, 217, 15, 4, 3)))
         else:
-            out.append(codec.encode_coord(CoordUpdate(codec.system_id, seconds(k), k * 0.5,
-                                                      -0.1, 2.0, k)))
+            out.append(
+                codec.encode_coord(CoordUpdate(codec.system_id, seconds(k), k * 0.5, -0.1, 2.0, k))
+            )
     return out
 
 
@@ -58,7 +59,8 @@ def test_single_bit_flip_loses_exactly_the_damaged_frame(n, data):
     damaged = next(k for k in range(n) if pos < sum(map(len, frames[: k + 1])))
     assert res.rejects
     assert [bytes(m.get_msgbuf()) for m in res.messages] == [
-        f for k, f in enumerate(frames) if k != damaged]
+        f for k, f in enumerate(frames) if k != damaged
+    ]
 
 
 @SETTINGS
@@ -87,8 +89,7 @@ def test_junk_between_frames_keeps_every_frame(junks):
 @given(st.integers(0, 255), st.integers(0, 255), st.integers(0, 2**24 - 1), st.binary(max_size=255))
 def test_forged_headers(length, flags, msgid, payload):
     """Headers with arbitrary length, flags and message id, CRC bytes arbitrary too."""
-    hdr = bytes([0xFD, length, flags, 0, 0, 3, 191, msgid & 0xFF, (msgid >> 8) & 0xFF,
-                 msgid >> 16])
+    hdr = bytes([0xFD, length, flags, 0, 0, 3, 191, msgid & 0xFF, (msgid >> 8) & 0xFF, msgid >> 16])
     good = good_frames(LinkCodec(3, 191), 2)
     res = check_invariants(LinkCodec(4), hdr + payload + b"".join(good))
     assert res.rejects

@@ -9,25 +9,48 @@ from hypothesis import strategies as st
 from cpf_guidance.core.types import seconds
 from cpf_guidance.link.codec import LinkCodec, telemetry_from_mavlink, telemetry_to_mavlink
 from cpf_guidance.link.telemetry import (
-    TelemetryInput, estimate_from_telemetry, f32, geodetic_to_local_ne, local_ne_to_geodetic,
-    quantize, yaw_sensor_cd,
+    TelemetryInput,
+    estimate_from_telemetry,
+    f32,
+    geodetic_to_local_ne,
+    local_ne_to_geodetic,
+    quantize,
+    yaw_sensor_cd,
 )
 
 ORIGIN = (47.397742, 8.545594, 488.0)
 
 
 def make_state(**kw) -> TelemetryInput:
-    base = dict(t_us=0, lat_deg=ORIGIN[0], lon_deg=ORIGIN[1], alt_msl_m=ORIGIN[2] + 100.0,
-                rel_alt_m=100.0, vn_mps=20.0, ve_mps=0.0, vd_mps=0.0, roll_rad=0.0,
-                pitch_rad=0.0, yaw_rad=0.0, airspeed_mps=20.0)
+    base = dict(
+        t_us=0,
+        lat_deg=ORIGIN[0],
+        lon_deg=ORIGIN[1],
+        alt_msl_m=ORIGIN[2] + 100.0,
+        rel_alt_m=100.0,
+        vn_mps=20.0,
+        ve_mps=0.0,
+        vd_mps=0.0,
+        roll_rad=0.0,
+        pitch_rad=0.0,
+        yaw_rad=0.0,
+        airspeed_mps=20.0,
+    )
     base.update(kw)
     return TelemetryInput(**base)
 
 
 # -- ArduPilot's integer rounding, by example -----------------------------------------------
 def test_integer_fields_truncate_like_c_casts():
-    s = make_state(vn_mps=-1.239, ve_mps=1.239, vd_mps=0.0099, rel_alt_m=-0.0015,
-                   alt_msl_m=588.129, throttle_frac=0.999, yaw_rad=math.radians(-0.1055))
+    s = make_state(
+        vn_mps=-1.239,
+        ve_mps=1.239,
+        vd_mps=0.0099,
+        rel_alt_m=-0.0015,
+        alt_msl_m=588.129,
+        throttle_frac=0.999,
+        yaw_rad=math.radians(-0.1055),
+    )
     f = quantize(s)
     g = f.global_position_int
     assert (g.vx, g.vy, g.vz) == (-123, 123, 0)  # toward zero, cm/s
@@ -50,8 +73,17 @@ def test_float_fields_are_float32():
     assert f32(1e40) == math.inf and f32(-1e40) == -math.inf
 
 
-@pytest.mark.parametrize("yaw_deg, cd", [(0.0, 0), (90.004, 9000), (-90.004, 27000),
-                                         (179.9995, 17999), (358.9949, 35900), (-180.0, 18000)])
+@pytest.mark.parametrize(
+    "yaw_deg, cd",
+    [
+        (0.0, 0),
+        (90.004, 9000),
+        (-90.004, 27000),
+        (179.9995, 17999),
+        (358.9949, 35900),
+        (-180.0, 18000),
+    ],
+)
 def test_yaw_sensor(yaw_deg, cd):
     assert yaw_sensor_cd(math.radians(yaw_deg)) == cd
 
@@ -60,8 +92,9 @@ def test_attitude_yaw_is_wrapped():
     assert quantize(make_state(yaw_rad=3 * math.pi / 2)).attitude.yaw == f32(-math.pi / 2)
 
 
-@pytest.mark.parametrize("wn, we, direction", [(-5.0, 0.0, 0.0), (0.0, -5.0, 90.0),
-                                              (5.0, 0.0, 180.0), (0.0, 5.0, -90.0)])
+@pytest.mark.parametrize(
+    "wn, we, direction", [(-5.0, 0.0, 0.0), (0.0, -5.0, 90.0), (5.0, 0.0, 180.0), (0.0, 5.0, -90.0)]
+)
 def test_wind_direction_is_where_it_comes_from(wn, we, direction):
     w = quantize(make_state(wind_n_mps=wn, wind_e_mps=we, wind_d_mps=0.0)).wind
     assert abs(math.remainder(w.direction - direction, 360.0)) < 1e-4  # 180 may come as -180
@@ -95,41 +128,95 @@ angle = st.floats(-math.pi, math.pi)
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.floats(-70.0, 70.0), st.floats(-180.0, 180.0), coord, coord, st.floats(-400.0, 5000.0),
-       speed, speed, speed, angle, angle, st.floats(5.0, 60.0), st.floats(-20.0, 20.0),
-       st.floats(-20.0, 20.0), st.floats(-5.0, 5.0), st.integers(0, 2**40))
+@given(
+    st.floats(-70.0, 70.0),
+    st.floats(-180.0, 180.0),
+    coord,
+    coord,
+    st.floats(-400.0, 5000.0),
+    speed,
+    speed,
+    speed,
+    angle,
+    angle,
+    st.floats(5.0, 60.0),
+    st.floats(-20.0, 20.0),
+    st.floats(-20.0, 20.0),
+    st.floats(-5.0, 5.0),
+    st.integers(0, 2**40),
+)
 def test_estimate_recovers_the_state_within_stated_bounds(
-        lat0, lon0, north, east, alt_rel, vn, ve, vd, roll, yaw, aspd, wn, we, wd, t_us):
+    lat0, lon0, north, east, alt_rel, vn, ve, vd, roll, yaw, aspd, wn, we, wd, t_us
+):
     alt0 = 100.0
     lat, lon = local_ne_to_geodetic(north, east, lat0, lon0)
-    s = TelemetryInput(t_us=t_us, lat_deg=lat, lon_deg=lon, alt_msl_m=alt0 + alt_rel,
-                       rel_alt_m=alt_rel, vn_mps=vn, ve_mps=ve, vd_mps=vd, roll_rad=roll,
-                       pitch_rad=0.0, yaw_rad=yaw, airspeed_mps=aspd, wind_n_mps=wn,
-                       wind_e_mps=we, wind_d_mps=wd)
+    s = TelemetryInput(
+        t_us=t_us,
+        lat_deg=lat,
+        lon_deg=lon,
+        alt_msl_m=alt0 + alt_rel,
+        rel_alt_m=alt_rel,
+        vn_mps=vn,
+        ve_mps=ve,
+        vd_mps=vd,
+        roll_rad=roll,
+        pitch_rad=0.0,
+        yaw_rad=yaw,
+        airspeed_mps=aspd,
+        wind_n_mps=wn,
+        wind_e_mps=we,
+        wind_d_mps=wd,
+    )
     f = quantize(s)
     e = f.estimate(lat0, lon0, alt0)
     assert math.hypot(e.north_m - north, e.east_m - east) <= 0.01  # 1 cm (1e-7 deg steps)
     assert abs(e.alt_m - alt_rel) <= 0.0100001  # whole cm, truncated toward zero
     assert abs(e.vn_mps - vn) <= 0.0101 and abs(e.ve_mps - ve) <= 0.0101  # cm/s
-    assert abs(e.roll_rad - roll) <= 1e-6 and abs(math.remainder(e.yaw_rad - yaw, 2 * math.pi)) <= 1e-6
+    assert (
+        abs(e.roll_rad - roll) <= 1e-6 and abs(math.remainder(e.yaw_rad - yaw, 2 * math.pi)) <= 1e-6
+    )
     assert e.airspeed_mps == pytest.approx(aspd, rel=1e-7)
     assert abs(e.wind_n_mps - wn) <= 1e-4 and abs(e.wind_e_mps - we) <= 1e-4
     assert e.t_s == seconds(t_us // 1000 * 1000)
     # the float32 velocities of LOCAL_POSITION_NED, when used, are finer
-    e2 = estimate_from_telemetry(f.global_position_int, f.attitude, f.vfr_hud, f.wind,
-                                 f.local_position_ned, origin_lat_deg=lat0,
-                                 origin_lon_deg=lon0, origin_alt_m=alt0)
+    e2 = estimate_from_telemetry(
+        f.global_position_int,
+        f.attitude,
+        f.vfr_hud,
+        f.wind,
+        f.local_position_ned,
+        origin_lat_deg=lat0,
+        origin_lon_deg=lon0,
+        origin_alt_m=alt0,
+    )
     assert e2.vn_mps == pytest.approx(vn, rel=1e-7, abs=1e-12)
 
 
 def test_in_process_and_wire_estimates_are_bit_identical():
-    s = make_state(t_us=987_654_321, lat_deg=47.4, lon_deg=8.55, vn_mps=17.123, ve_mps=-9.87,
-                   roll_rad=0.33, yaw_rad=2.1, airspeed_mps=19.9, wind_n_mps=2.0, wind_e_mps=-1.0)
+    s = make_state(
+        t_us=987_654_321,
+        lat_deg=47.4,
+        lon_deg=8.55,
+        vn_mps=17.123,
+        ve_mps=-9.87,
+        roll_rad=0.33,
+        yaw_rad=2.1,
+        airspeed_mps=19.9,
+        wind_n_mps=2.0,
+        wind_e_mps=-1.0,
+    )
     frame = quantize(s)
     direct = frame.estimate(*ORIGIN)
     tx, rx = LinkCodec(1), LinkCodec(255)
     msgs = rx.decode_datagram(b"".join(tx.encode(m) for m in telemetry_to_mavlink(frame))).messages
     gpi, lpn, att, hud, wind, _ = (telemetry_from_mavlink(m) for m in msgs)
-    wire = estimate_from_telemetry(gpi, att, hud, wind, origin_lat_deg=ORIGIN[0],
-                                   origin_lon_deg=ORIGIN[1], origin_alt_m=ORIGIN[2])
+    wire = estimate_from_telemetry(
+        gpi,
+        att,
+        hud,
+        wind,
+        origin_lat_deg=ORIGIN[0],
+        origin_lon_deg=ORIGIN[1],
+        origin_alt_m=ORIGIN[2],
+    )
     assert wire == direct

@@ -12,29 +12,47 @@ from cpf_guidance.core.types import CoordUpdate, seconds
 from cpf_guidance.link import cpfmav
 from cpf_guidance.link.codec import LinkCodec
 from cpf_guidance.link.udp import (
-    DatagramSocket, LinkUrl, Scheme, TlogWriter, find_free_udp_ports, parse_url,
+    DatagramSocket,
+    LinkUrl,
+    Scheme,
+    TlogWriter,
+    find_free_udp_ports,
+    parse_url,
 )
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
-@pytest.mark.parametrize("url, expected", [
-    ("udpin://127.0.0.1:14550", LinkUrl(Scheme.UDPIN, "127.0.0.1", 14550)),
-    ("udpin:0.0.0.0:14550", LinkUrl(Scheme.UDPIN, "0.0.0.0", 14550)),
-    ("udp:127.0.0.1:14550", LinkUrl(Scheme.UDPIN, "127.0.0.1", 14550)),  # mavutil: listens
-    ("udp://:14540", LinkUrl(Scheme.UDPIN, "0.0.0.0", 14540)),  # MAVSDK style
-    ("udpout://10.0.0.2:14551", LinkUrl(Scheme.UDPOUT, "10.0.0.2", 14551)),
-    ("udpout:localhost:14551", LinkUrl(Scheme.UDPOUT, "localhost", 14551)),
-    ("tcp:127.0.0.1:5760", LinkUrl(Scheme.TCP, "127.0.0.1", 5760)),
-    ("tcpin://0.0.0.0:5760", LinkUrl(Scheme.TCPIN, "0.0.0.0", 5760)),
-    ("udpin://[::1]:14550", LinkUrl(Scheme.UDPIN, "::1", 14550)),
-])
+@pytest.mark.parametrize(
+    "url, expected",
+    [
+        ("udpin://127.0.0.1:14550", LinkUrl(Scheme.UDPIN, "127.0.0.1", 14550)),
+        ("udpin:0.0.0.0:14550", LinkUrl(Scheme.UDPIN, "0.0.0.0", 14550)),
+        ("udp:127.0.0.1:14550", LinkUrl(Scheme.UDPIN, "127.0.0.1", 14550)),  # mavutil: listens
+        ("udp://:14540", LinkUrl(Scheme.UDPIN, "0.0.0.0", 14540)),  # MAVSDK style
+        ("udpout://10.0.0.2:14551", LinkUrl(Scheme.UDPOUT, "10.0.0.2", 14551)),
+        ("udpout:localhost:14551", LinkUrl(Scheme.UDPOUT, "localhost", 14551)),
+        ("tcp:127.0.0.1:5760", LinkUrl(Scheme.TCP, "127.0.0.1", 5760)),
+        ("tcpin://0.0.0.0:5760", LinkUrl(Scheme.TCPIN, "0.0.0.0", 5760)),
+        ("udpin://[::1]:14550", LinkUrl(Scheme.UDPIN, "::1", 14550)),
+    ],
+)
 def test_parse_url(url, expected):
     assert parse_url(url) == expected
 
 
-@pytest.mark.parametrize("url", ["serial:/dev/ttyS0:57600", "udpin://127.0.0.1", "udpout://:14550",
-                                 "udpin://h:0", "udpin://h:70000", "udpin://h:x", "14550"])
+@pytest.mark.parametrize(
+    "url",
+    [
+        "serial:/dev/ttyS0:57600",
+        "udpin://127.0.0.1",
+        "udpout://:14550",
+        "udpin://h:0",
+        "udpin://h:70000",
+        "udpin://h:x",
+        "14550",
+    ],
+)
 def test_parse_url_errors(url):
     with pytest.raises(ValueError):
         parse_url(url)
@@ -65,7 +83,7 @@ def test_udpout_url_has_a_default_peer_and_survives_a_closed_port():
         host, port = server.local_address
         with DatagramSocket.for_url(f"udpout://{host}:{port}") as client:
             assert client.sendto(b"hello")
-            (data, addr), = _wait(server)
+            ((data, addr),) = _wait(server)
             server.sendto(b"back", addr)
             assert [d for d, _ in _wait(client)] == [b"back"]
     (dead,) = find_free_udp_ports(1)
@@ -77,6 +95,7 @@ def test_udpout_url_has_a_default_peer_and_survives_a_closed_port():
 
 def _wait(sock, n=1, tries=200):
     import select
+
     out = []
     for _ in range(tries):
         select.select([sock], [], [], 0.01)
@@ -93,7 +112,9 @@ def _write_tlog(path: Path) -> list[int]:
         for k in range(4):
             t_us = 1_000_000 + k * 20_000
             w.write(t_us, codec.encode_coord(CoordUpdate(3, seconds(t_us), k * 0.25, 0.5, -1.0, k)))
-            w.write_message(t_us, _encoded(codec, cpfmav.MAVLink_heartbeat_message(1, 3, 217, 15, 4, 3)))
+            w.write_message(
+                t_us, _encoded(codec, cpfmav.MAVLink_heartbeat_message(1, 3, 217, 15, 4, 3))
+            )
             stamps.append(t_us)
         assert w.packets == 8
     return stamps
@@ -105,15 +126,24 @@ def _encoded(codec, msg):
 
 
 def _dump(args):
-    return subprocess.run([sys.executable, *args], check=True, capture_output=True, text=True,
-                          cwd=ROOT).stdout
+    return subprocess.run(
+        [sys.executable, *args], check=True, capture_output=True, text=True, cwd=ROOT
+    ).stdout
 
 
 def test_mavlogdump_reads_the_tlog_with_the_dialect(tmp_path):
     log = tmp_path / "coord.tlog"
     stamps = _write_tlog(log)
-    out = _dump([str(ROOT / "tools" / "mavlogdump_cpf.py"), "--format", "csv", "--types",
-                 "CPF_EVENT", str(log)])
+    out = _dump(
+        [
+            str(ROOT / "tools" / "mavlogdump_cpf.py"),
+            "--format",
+            "csv",
+            "--types",
+            "CPF_EVENT",
+            str(log),
+        ]
+    )
     rows = list(csv.DictReader(io.StringIO(out)))
     assert [float(r["timestamp"]) for r in rows] == pytest.approx([t / 1e6 for t in stamps])
     assert [float(r["CPF_EVENT.theta"]) for r in rows] == [0.0, 0.25, 0.5, 0.75]
