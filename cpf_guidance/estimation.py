@@ -18,7 +18,7 @@ import numpy as np
 
 from cpf_guidance.core.types import VehicleEstimate
 
-__all__ = ["NoiseSpec", "Estimator"]
+__all__ = ["NoiseSpec", "Estimator", "TelemetryEstimator", "noise_from_mission"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,6 +68,46 @@ class Estimator:
         old = self._buf[0]
         # a delayed solution keeps the current time stamp (the guidance cannot tell)
         return replace(old, t_s=truth.t_s)
+
+
+class TelemetryEstimator:
+    """The same errors applied to the full state an autopilot reports (a
+    :class:`~cpf_guidance.link.telemetry.TelemetryInput`), before it is quantized into
+    MAVLink: position noise and bias move north/east and, through the mission's map, lat/lon.
+    One draw of six normals per call, like :class:`Estimator`."""
+
+    def __init__(self, spec: NoiseSpec, rng: np.random.Generator, frame_s: float,
+                 origin_lat_deg: float, origin_lon_deg: float) -> None:
+        self.spec = spec
+        self.rng = rng
+        self.origin = (origin_lat_deg, origin_lon_deg)
+        self.lag_frames = int(round(spec.delay_s / frame_s)) if frame_s > 0 else 0
+        self._buf: collections.deque = collections.deque()
+
+    def __call__(self, truth):
+        from cpf_guidance.link.telemetry import local_ne_to_geodetic
+
+        s = self.spec
+        if s.zero:
+            return truth
+        n = self.rng.standard_normal(6)
+        dn = s.bias_n_m + s.position_m * n[0]
+        de = s.bias_e_m + s.position_m * n[1]
+        north, east = truth.north_m + dn, truth.east_m + de
+        lat, lon = local_ne_to_geodetic(north, east, *self.origin)
+        est = replace(
+            truth, north_m=north, east_m=east, lat_deg=lat, lon_deg=lon,
+            vn_mps=truth.vn_mps + s.velocity_mps * n[2],
+            ve_mps=truth.ve_mps + s.velocity_mps * n[3],
+            roll_rad=truth.roll_rad + s.attitude_rad * n[4],
+            airspeed_mps=max(truth.airspeed_mps + s.airspeed_mps * n[5], 0.0),
+        )
+        if not self.lag_frames:
+            return est
+        self._buf.append(est)
+        if len(self._buf) > self.lag_frames + 1:
+            self._buf.popleft()
+        return replace(self._buf[0], t_us=truth.t_us)
 
 
 def noise_from_mission(noise) -> NoiseSpec:

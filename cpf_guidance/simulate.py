@@ -8,6 +8,7 @@ advance every vehicle by one frame. No sockets; the agents are the ones a compan
 
 from __future__ import annotations
 
+import enum
 import math
 import time
 from pathlib import Path
@@ -72,17 +73,29 @@ VEHICLE_FACTORIES: dict[str, Callable[[Mission], dict[int, SimVehicle]]] = {
 _OUTCOMES = {o.value: o for o in RunOutcome}
 
 
+class Road(enum.Enum):
+    """How commands and telemetry travel inside the process."""
+
+    DIRECT = "direct"  # agent ↔ vehicle, no autopilot (the paper's setting)
+    AUTOPILOT = "autopilot"  # agent ↔ companion core ↔ MAVLink messages ↔ stand-in ↔ vehicle
+
+
 def run_inprocess(mission: Mission, model: str | None = None, out: Path | None = None, *,
-                  plots: bool = True, progress: bool = False
+                  plots: bool = True, progress: bool = False, road: Road | str | None = None,
                   ) -> tuple[dict, TeamLog]:
     """Fly the whole team in this process; write the run folder if ``out`` is given.
 
-    Returns (summary, log). The summary's ``outcome`` says why the run ended.
+    ``road`` defaults to DIRECT for the unicycle model and AUTOPILOT for JSBSim: then every
+    aircraft flies behind the same ArduPlane-like stand-in and companion logic as in the SITL
+    (telemetry quantized as MAVLink carries it, commands encoded and decoded), only without
+    sockets, so the two give the same events. Returns (summary, log); the summary's
+    ``outcome`` says why the run ended.
     """
     model = model or mission.model.default
+    road = Road(road) if road is not None else (Road.DIRECT if model == "unicycle"
+                                                else Road.AUTOPILOT)
     wall0 = time.perf_counter()
     log = TeamLog(mission)
-    outcome, reason = RunOutcome.COMPLETED, ""
     try:
         vehicles = VEHICLE_FACTORIES[model](mission)
     except Exception as exc:  # a failed trim names the aircraft; the run folder says so
@@ -106,6 +119,57 @@ def run_inprocess(mission: Mission, model: str | None = None, out: Path | None =
         from tqdm import tqdm
         bar = tqdm(total=n_frames, unit="frame", desc=f"{mission.name} [{model}]",
                    mininterval=0.5, leave=False)
+    runner = _direct_frames if road is Road.DIRECT else _autopilot_frames
+    outcome, reason = RunOutcome.COMPLETED, ""
+    for k, failed in runner(mission, vehicles, agents, bus, log, n_frames):
+        if bar is not None and k % 50 == 0:
+            bar.update(50 if k else 1)
+        if failed is not None:
+            outcome = _OUTCOMES.get(failed[1], RunOutcome.NUMERICAL_FAILURE)
+            reason = f"aircraft {failed[0]}: {failed[1]} at t = {seconds((k + 1) * frame_us):.2f} s"
+            break
+    if bar is not None:
+        bar.close()
+    for aid, agent in agents.items():
+        collect_totals(log, aid, agent)
+    summary = summarize(log, model=model, transport="inproc",
+                        wall_s=time.perf_counter() - wall0, outcome=outcome, reason=reason,
+                        extra={"road": road.value,
+                               "network": {"sent": bus.sent, "lost": bus.lost,
+                                           "duplicated": bus.duplicated}})
+    if out is not None:
+        write_run_folder(Path(out), log, summary, plots=plots)
+    return summary, log
+
+
+def collect_totals(log: TeamLog, aid: int, agent: Agent) -> None:
+    """Copy an agent's counters and events into the run log (both transports use it)."""
+    c = agent.coord.counters
+    tot = log.totals[aid]
+    tot.events, tot.refreshes = c.events, c.refreshes
+    tot.messages_sent, tot.messages_received = c.messages_sent, c.messages_received
+    tot.exchanges = c.exchanges
+    tot.messages_rejected = sum(c.ignored.values())
+    tot.rejected_by_reason = dict(c.ignored)
+    tot.roll_saturated_s = agent.roll_saturated_s
+    tot.airspeed_saturated_s = agent.airspeed_saturated_s
+    tot.vr_saturated_s = c.vr_saturated_s
+    tot.dropped = list(c.dropped)
+    log.events[aid] = list(agent.coord.events)
+
+
+def _advance_all(vehicles, frame_us):
+    failed = None
+    for aid, veh in vehicles.items():
+        veh.advance(frame_us)
+        why = veh.outcome()
+        if why is not None and failed is None:
+            failed = (aid, why)
+    return failed
+
+
+def _direct_frames(mission, vehicles, agents, bus, log, n_frames):
+    frame_us = mission.frame_us
     for k in range(n_frames):
         t_us = k * frame_us
         t_s = seconds(t_us)
@@ -116,37 +180,48 @@ def run_inprocess(mission: Mission, model: str | None = None, out: Path | None =
             bus.send(t_us, aid, outgoing)
             veh.apply(cmd)
             log.add(aid, t_s, veh.truth(), agent.status, cmd.altitude_m)
-        failed = None
-        for aid, veh in vehicles.items():
-            veh.advance(frame_us)
-            why = veh.outcome()
-            if why is not None and failed is None:
-                failed = (aid, why)
-        if bar is not None and k % 50 == 0:
-            bar.update(50 if k else 1)
-        if failed is not None:
-            outcome = _OUTCOMES.get(failed[1], RunOutcome.NUMERICAL_FAILURE)
-            reason = f"aircraft {failed[0]}: {failed[1]} at t = {seconds((k + 1) * frame_us):.2f} s"
-            break
-    if bar is not None:
-        bar.close()
-    for aid, agent in agents.items():
-        c = agent.coord.counters
-        tot = log.totals[aid]
-        tot.events, tot.refreshes = c.events, c.refreshes
-        tot.messages_sent, tot.messages_received = c.messages_sent, c.messages_received
-        tot.exchanges = c.exchanges
-        tot.messages_rejected = sum(c.ignored.values())
-        tot.rejected_by_reason = dict(c.ignored)
-        tot.roll_saturated_s = agent.roll_saturated_s
-        tot.airspeed_saturated_s = agent.airspeed_saturated_s
-        tot.vr_saturated_s = c.vr_saturated_s
-        tot.dropped = list(c.dropped)
-        log.events[aid] = list(agent.coord.events)
-    summary = summarize(log, model=model, transport="inproc",
-                        wall_s=time.perf_counter() - wall0, outcome=outcome, reason=reason,
-                        extra={"network": {"sent": bus.sent, "lost": bus.lost,
-                                           "duplicated": bus.duplicated}})
-    if out is not None:
-        write_run_folder(Path(out), log, summary, plots=plots)
-    return summary, log
+        yield k, _advance_all(vehicles, frame_us)
+
+
+def _autopilot_frames(mission, vehicles, agents, bus, log, n_frames):
+    from cpf_guidance.link.codec import LinkCodec
+    from cpf_guidance.link.companion_core import (
+        ONBOARD_COMPONENT_ID, CompanionConfig, CompanionCore,
+    )
+    from cpf_guidance.sim.standin import build_standin
+
+    o = mission.origin
+    standins = {aid: build_standin(mission, aid, vehicles[aid]) for aid in agents}
+    cores = {aid: CompanionCore(agents[aid], CompanionConfig(
+        aid, mission.guidance.rate_hz, o.lat_deg, o.lon_deg, o.alt_m)) for aid in agents}
+    # commands go through bytes (the wire's float32 rounding); telemetry messages are built
+    # from already-quantized fields and pass as objects, which is exact
+    up = {aid: LinkCodec(aid, ONBOARD_COMPONENT_ID) for aid in agents}
+    down = {aid: LinkCodec(aid, 1) for aid in agents}
+
+    def to_standin(aid, t_us, msgs):
+        decoded = [m for b in (up[aid].encode(x) for x in msgs)
+                   for m in down[aid].decode_datagram(b).messages]
+        for reply in standins[aid].command(t_us, decoded):
+            cores[aid].on_autopilot(reply)
+
+    for aid in agents:
+        to_standin(aid, 0, cores[aid].startup_messages())
+    frame_us = mission.frame_us
+    for k in range(n_frames):
+        t_us = k * frame_us
+        t_s = seconds(t_us)
+        inbox = bus.deliver(t_us)
+        for aid in agents:
+            core = cores[aid]
+            for m in standins[aid].telemetry(t_us):
+                core.on_autopilot(m)
+            step = core.poll(inbox.get(aid, []))
+            if step is None:
+                raise RuntimeError(f"aircraft {aid}: no telemetry for the frame at {t_s} s")
+            bus.send(t_us, aid, list(step.to_neighbours))
+            to_standin(aid, t_us, step.to_autopilot)
+            cmd = standins[aid].last_command
+            log.add(aid, t_s, vehicles[aid].truth(), step.status,
+                    cmd.altitude_m if cmd is not None else float("nan"))
+        yield k, _advance_all(vehicles, frame_us)

@@ -35,6 +35,22 @@ class UnicycleVehicle:
     def estimate(self) -> VehicleEstimate:
         return self.estimator(self.truth_estimate())
 
+    def truth_input(self, origin_lat_deg: float, origin_lon_deg: float, origin_alt_m: float):
+        """The true state as an autopilot's sensors would report it without error (a
+        :class:`~cpf_guidance.link.telemetry.TelemetryInput`), for the autopilot stand-in."""
+        from cpf_guidance.link.telemetry import TelemetryInput, local_ne_to_geodetic
+
+        n, e, psi, v, phi = self.x
+        lat, lon = local_ne_to_geodetic(n, e, origin_lat_deg, origin_lon_deg)
+        vc, _ = self.u
+        return TelemetryInput(
+            t_us=self.t_us, lat_deg=lat, lon_deg=lon, alt_msl_m=origin_alt_m + self.altitude_m,
+            rel_alt_m=self.altitude_m, vn_mps=v * math.cos(psi), ve_mps=v * math.sin(psi),
+            vd_mps=0.0, roll_rad=phi, pitch_rad=0.0, yaw_rad=psi,
+            r_radps=9.80665 * math.tan(phi) / max(v, self.p.v_floor_mps), airspeed_mps=v,
+            throttle_frac=min(max(vc / 30.0, 0.0), 1.0), north_m=n, east_m=e,
+            down_m=-self.altitude_m)
+
     def truth(self) -> dict[str, float]:
         n, e, psi, v, phi = self.x
         return {"north_m": n, "east_m": e, "alt_m": self.altitude_m, "course_rad": psi,

@@ -1,0 +1,201 @@
+"""The companion's logic, sans-IO: MAVLink from the autopilot in, guidance commands out.
+
+A :class:`CompanionCore` wraps one :class:`~cpf_guidance.core.agent.Agent`. It is what the
+``cpf companion`` process runs between its sockets, and what the in-process simulation runs
+against the same autopilot stand-in without sockets, so both fly with the same numbers.
+
+- On start it asks for the streams it needs at the guidance rate (MAV_CMD_SET_MESSAGE_INTERVAL:
+  GLOBAL_POSITION_INT, ATTITUDE, VFR_HUD, LOCAL_POSITION_NED, WIND; SYSTEM_TIME at 1 Hz).
+- It runs on the autopilot's clock: a guidance step is due when a GLOBAL_POSITION_INT with a
+  new ``time_boot_ms`` has arrived (an ArduPlane-like stand-in sends it after the frame's other
+  streams); the estimate comes from it and the latest ATTITUDE, VFR_HUD, WIND and
+  LOCAL_POSITION_NED (:func:`~cpf_guidance.link.telemetry.estimate_from_telemetry`).
+- It never arms, takes off or changes mode: it engages when the autopilot's HEARTBEAT says
+  GUIDED (ArduPlane custom_mode 15) and only then. Out of GUIDED it stops commanding and tells
+  its neighbours it left (CPF_EVENT with LEAVING); back in GUIDED it rejoins.
+- Engaged, it sends the roll at every guidance step (SET_ATTITUDE_TARGET, type_mask 198, roll
+  only: altitude and airspeed stay with the autopilot), the airspeed with
+  MAV_CMD_GUIDED_CHANGE_SPEED only when its value, rounded to ``airspeed_step_mps``, changes,
+  and the altitude with MAV_CMD_GUIDED_CHANGE_ALTITUDE (AMSL) when it changes.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections import Counter
+from dataclasses import dataclass, field
+
+from cpf_guidance.core.agent import Agent, AgentStatus
+from cpf_guidance.core.types import CoordMessage, Outbound
+from cpf_guidance.link import cpfmav
+from cpf_guidance.link.codec import (
+    guided_change_altitude, guided_change_speed, set_attitude_target_roll, set_message_interval,
+    telemetry_from_mavlink,
+)
+from cpf_guidance.link.telemetry import (
+    Attitude, GlobalPositionInt, LocalPositionNed, VfrHud, Wind, estimate_from_telemetry,
+)
+
+__all__ = ["EngageState", "CompanionConfig", "CompanionStep", "CompanionCore",
+           "GUIDED_MODE", "ONBOARD_COMPONENT_ID"]
+
+GUIDED_MODE = 15  # ArduPlane custom_mode
+ONBOARD_COMPONENT_ID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
+
+
+class EngageState(enum.Enum):
+    WAITING_TELEMETRY = "waiting_telemetry"
+    WAITING_GUIDED = "waiting_guided"
+    ENGAGED = "engaged"
+    DISENGAGED = "disengaged"  # was engaged, the autopilot left GUIDED
+
+
+@dataclass(frozen=True, slots=True)
+class CompanionConfig:
+    aircraft_id: int
+    guidance_rate_hz: float
+    origin_lat_deg: float
+    origin_lon_deg: float
+    origin_alt_m: float
+    autopilot_system_id: int | None = None  # default: the aircraft id
+    autopilot_component_id: int = 1
+    airspeed_step_mps: float = 0.1
+    altitude_step_m: float = 0.5
+
+    @property
+    def target_system(self) -> int:
+        return self.aircraft_id if self.autopilot_system_id is None else self.autopilot_system_id
+
+
+@dataclass(frozen=True, slots=True)
+class CompanionStep:
+    """One guidance step: what to send to the autopilot, what to send to the neighbours."""
+
+    t_us: int
+    to_autopilot: tuple[cpfmav.MAVLink_message, ...]
+    to_neighbours: tuple[Outbound, ...]
+    status: AgentStatus | None
+    state: EngageState
+
+
+@dataclass
+class CompanionCounters:
+    steps: int = 0
+    roll_commands: int = 0
+    speed_commands: int = 0
+    altitude_commands: int = 0
+    acks: Counter = field(default_factory=Counter)  # (command, result) → count
+    dropped_before_engage: int = 0
+    mode_changes: list[tuple[int, int]] = field(default_factory=list)  # (t_us, custom_mode)
+
+
+class CompanionCore:
+    """Sans-IO companion: feed it the autopilot's messages, poll it once they are drained."""
+
+    def __init__(self, agent: Agent, config: CompanionConfig) -> None:
+        self.agent = agent
+        self.cfg = config
+        self.state = EngageState.WAITING_TELEMETRY
+        self.counters = CompanionCounters()
+        self._mode: int | None = None
+        self._gpi: GlobalPositionInt | None = None
+        self._att: Attitude | None = None
+        self._hud: VfrHud | None = None
+        self._wind: Wind | None = None
+        self._lpn: LocalPositionNed | None = None
+        self._last_step_ms: int | None = None
+        self._sent_airspeed: float | None = None
+        self._sent_altitude: float | None = None
+        self._ever_engaged = False
+
+    # ---------------------------------------------------------------- start
+    def startup_messages(self) -> list[cpfmav.MAVLink_message]:
+        """Stream requests for the guidance rate (send once, and again after a reconnect)."""
+        period = int(round(1_000_000 / self.cfg.guidance_rate_hz))
+        ts, tc = self.cfg.target_system, self.cfg.autopilot_component_id
+        ids = (cpfmav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, cpfmav.MAVLINK_MSG_ID_ATTITUDE,
+               cpfmav.MAVLINK_MSG_ID_VFR_HUD, cpfmav.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+               cpfmav.MAVLINK_MSG_ID_WIND)
+        out = [set_message_interval(mid, period, ts, tc) for mid in ids]
+        out.append(set_message_interval(cpfmav.MAVLINK_MSG_ID_SYSTEM_TIME, 1_000_000, ts, tc))
+        return out
+
+    # ---------------------------------------------------------------- input
+    def on_autopilot(self, msg: cpfmav.MAVLink_message) -> None:
+        """Take one message from the autopilot (others' system ids are the caller's to drop)."""
+        mid = msg.get_msgId()
+        if mid == cpfmav.MAVLINK_MSG_ID_HEARTBEAT:
+            if msg.type == cpfmav.MAV_TYPE_GCS:
+                return
+            self._mode = int(msg.custom_mode)
+            return
+        if mid == cpfmav.MAVLINK_MSG_ID_COMMAND_ACK:
+            self.counters.acks[(int(msg.command), int(msg.result))] += 1
+            return
+        part = telemetry_from_mavlink(msg)
+        if isinstance(part, GlobalPositionInt):
+            self._gpi = part
+        elif isinstance(part, Attitude):
+            self._att = part
+        elif isinstance(part, VfrHud):
+            self._hud = part
+        elif isinstance(part, Wind):
+            self._wind = part
+        elif isinstance(part, LocalPositionNed):
+            self._lpn = part
+
+    @property
+    def step_due(self) -> bool:
+        return (self._gpi is not None and self._att is not None and self._hud is not None
+                and self._gpi.time_boot_ms != self._last_step_ms)
+
+    # ---------------------------------------------------------------- one step
+    def poll(self, inbox: list[CoordMessage]) -> CompanionStep | None:
+        """Run a guidance step if one is due; ``inbox`` holds the coordination messages
+        received since the last step (the caller drains its socket first)."""
+        if not self.step_due:
+            return None
+        assert self._gpi is not None and self._att is not None and self._hud is not None
+        self._last_step_ms = self._gpi.time_boot_ms
+        t_us = self._gpi.time_boot_ms * 1000
+        t_s = t_us / 1_000_000
+        self.counters.steps += 1
+        guided = self._mode == GUIDED_MODE
+        to_ap: list[cpfmav.MAVLink_message] = []
+        out: list[Outbound] = []
+        if not guided:
+            if self.state is EngageState.ENGAGED:
+                out = self.agent.disengage(t_s)
+                self.state = EngageState.DISENGAGED
+                self._sent_airspeed = self._sent_altitude = None
+            elif self.state is EngageState.WAITING_TELEMETRY:
+                self.state = EngageState.WAITING_GUIDED
+            if self.agent.coord.started:
+                out += self.agent.coord.step(t_s, inbox)
+            elif inbox:
+                self.counters.dropped_before_engage += len(inbox)
+            return CompanionStep(t_us, (), tuple(out), None, self.state)
+        if self.state is EngageState.DISENGAGED:
+            out = self.agent.reengage(t_s)
+        self.state = EngageState.ENGAGED
+        est = estimate_from_telemetry(
+            self._gpi, self._att, self._hud, self._wind, self._lpn,
+            origin_lat_deg=self.cfg.origin_lat_deg, origin_lon_deg=self.cfg.origin_lon_deg,
+            origin_alt_m=self.cfg.origin_alt_m)
+        cmd, more = self.agent.step(t_s, est, inbox)
+        out += more
+        ts, tc = self.cfg.target_system, self.cfg.autopilot_component_id
+        to_ap.append(set_attitude_target_roll(cmd.roll_rad, self._gpi.time_boot_ms, ts, tc))
+        self.counters.roll_commands += 1
+        air = round(cmd.airspeed_mps / self.cfg.airspeed_step_mps) * self.cfg.airspeed_step_mps
+        if air != self._sent_airspeed:
+            to_ap.append(guided_change_speed(air, ts, tc))
+            self._sent_airspeed = air
+            self.counters.speed_commands += 1
+        alt = self.cfg.origin_alt_m + round(cmd.altitude_m / self.cfg.altitude_step_m) \
+            * self.cfg.altitude_step_m
+        if alt != self._sent_altitude:
+            to_ap.append(guided_change_altitude(alt, ts, tc, frame=cpfmav.MAV_FRAME_GLOBAL))
+            self._sent_altitude = alt
+            self.counters.altitude_commands += 1
+        return CompanionStep(t_us, tuple(to_ap), tuple(out), self.agent.status, self.state)

@@ -1,0 +1,134 @@
+"""The autopilot stand-in of one aircraft: a simulated vehicle behind an ArduPlane-like endpoint.
+
+One road for telemetry and one for commands (DESIGN.md), the same in the in-process
+simulation and in the SITL's ``cpf vehicle`` process:
+
+- telemetry: vehicle truth (:class:`~cpf_guidance.link.telemetry.TelemetryInput`) → seeded
+  estimation errors (the autopilot's EKF) → :class:`~cpf_guidance.link.arduplane.ArduPlaneEndpoint`
+  → quantized MAVLink messages due at this time;
+- commands: MAVLink messages from the companion → the endpoint (GUIDED logic, type_mask,
+  3 s lapse to loiter, speed and altitude changes) → :class:`VehicleDemand` → bank, airspeed
+  and altitude for the vehicle's inner loops.
+
+Per guidance frame at t: :meth:`StandIn.telemetry` (what the companion is sent), then
+:meth:`StandIn.command` with what the companion answered for that frame, then
+:meth:`StandIn.advance` by one frame. Nothing here opens a socket or reads a clock.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Iterable, Protocol
+
+from cpf_guidance.core.types import AutopilotCommand
+from cpf_guidance.estimation import TelemetryEstimator, noise_from_mission
+from cpf_guidance.link import cpfmav
+from cpf_guidance.link.arduplane import (
+    ArduPlaneEndpoint, Home, PlaneMode, PlaneParams, VehicleDemand,
+)
+from cpf_guidance.link.telemetry import TelemetryInput
+from cpf_guidance.mission import Mission, airframe_limits
+from cpf_guidance.seeding import rng
+
+__all__ = ["StandInVehicle", "StandIn", "build_standin"]
+
+
+class StandInVehicle(Protocol):
+    """What a stand-in flies: a vehicle with inner loops for bank, airspeed and altitude."""
+
+    aircraft_id: int
+
+    def truth_input(self, origin_lat_deg: float, origin_lon_deg: float,
+                    origin_alt_m: float) -> TelemetryInput: ...
+
+    def truth(self) -> dict[str, float]: ...
+
+    def apply(self, cmd: AutopilotCommand) -> None: ...
+
+    def advance(self, duration_us: int) -> None: ...
+
+    def outcome(self) -> str | None: ...
+
+
+class StandIn:
+    """A vehicle, its autopilot's estimation errors, and its MAVLink face."""
+
+    def __init__(self, aircraft_id: int, vehicle: StandInVehicle, endpoint: ArduPlaneEndpoint,
+                 estimator: TelemetryEstimator, origin: tuple[float, float, float]) -> None:
+        self.aircraft_id = aircraft_id
+        self.vehicle = vehicle
+        self.endpoint = endpoint
+        self.estimator = estimator
+        self.origin = origin
+        self._sensed: TelemetryInput | None = None
+        self._sensed_t_us: int | None = None
+        self.last_command: AutopilotCommand | None = None
+
+    def sensed(self, t_us: int) -> TelemetryInput:
+        """The autopilot's (noisy) view of its state at ``t_us``, drawn once per instant."""
+        if self._sensed_t_us != t_us or self._sensed is None:
+            truth = self.vehicle.truth_input(*self.origin)
+            if truth.t_us != t_us:
+                raise RuntimeError(f"aircraft {self.aircraft_id}: vehicle is at "
+                                   f"{truth.t_us} µs, stand-in asked for {t_us} µs")
+            self._sensed = self.estimator(truth)
+            self._sensed_t_us = t_us
+        return self._sensed
+
+    def telemetry(self, t_us: int) -> list[cpfmav.MAVLink_message]:
+        """The messages due at ``t_us`` (HEARTBEAT, streams at their intervals), in order."""
+        return list(self.endpoint.step(t_us, self.sensed(t_us), ()).messages)
+
+    def command(self, t_us: int, inbound: Iterable[cpfmav.MAVLink_message]
+                ) -> list[cpfmav.MAVLink_message]:
+        """Take the companion's messages for the frame at ``t_us``, return the replies
+        (COMMAND_ACK, STATUSTEXT) and hand the resulting demand to the vehicle."""
+        out = self.endpoint.step(t_us, self.sensed(t_us), inbound)
+        self._apply(out.demand, self.sensed(t_us))
+        return list(out.messages)
+
+    def _apply(self, demand: VehicleDemand, sensed: TelemetryInput) -> None:
+        roll = demand.roll_command_rad(sensed, self.endpoint.params.roll_limit_rad)
+        cmd = AutopilotCommand(roll, demand.airspeed_mps, demand.altitude_msl_m - self.origin[2])
+        self.last_command = cmd
+        self.vehicle.apply(cmd)
+
+    def advance(self, duration_us: int) -> None:
+        self.vehicle.advance(duration_us)
+
+    def set_mode(self, mode: PlaneMode, t_us: int) -> bool:
+        """A pilot (or a test script) switches the flight mode."""
+        return self.endpoint.set_mode(mode, t_us, self.sensed(t_us))
+
+    @property
+    def mode(self) -> PlaneMode:
+        return self.endpoint.mode
+
+
+def build_standin(mission: Mission, aid: int, vehicle: StandInVehicle, t0_us: int = 0,
+                  mode: PlaneMode = PlaneMode.GUIDED) -> StandIn:
+    """The stand-in of aircraft ``aid``: its endpoint configured from the mission (limits of
+    its airframe, home at the mission origin, the companion on the same system id), started
+    airborne in ``mode`` (GUIDED for a SITL session)."""
+    o = mission.origin
+    origin = (o.lat_deg, o.lon_deg, o.alt_m)
+    lim = airframe_limits(mission, aid)
+    a = mission.aircraft_by_id(aid)
+    cruise = a.start.airspeed_mps or mission.speed.vd_mps
+    cruise = min(max(cruise, lim.airspeed_min_mps), lim.airspeed_max_mps)
+    params = PlaneParams(
+        system_id=aid, companion_system_ids=frozenset({aid}),
+        home=Home(o.lat_deg, o.lon_deg, o.alt_m),
+        airspeed_min_mps=lim.airspeed_min_mps, airspeed_max_mps=lim.airspeed_max_mps,
+        airspeed_cruise_mps=cruise, roll_limit_rad=lim.bank_limit_rad,
+        loiter_radius_m=max(60.0, 1.5 * cruise * cruise / (9.80665 * math.tan(
+            lim.bank_limit_rad))),
+    )
+    frame_s = 1.0 / mission.guidance.rate_hz
+    estimator = TelemetryEstimator(noise_from_mission(mission.environment.noise),
+                                   rng(mission.seed, aid, "estimation"), frame_s,
+                                   o.lat_deg, o.lon_deg)
+    first = vehicle.truth_input(*origin)
+    endpoint = ArduPlaneEndpoint(params, first, mode=mode)  # no draw: the first is at t0
+    standin = StandIn(aid, vehicle, endpoint, estimator, origin)
+    return standin
