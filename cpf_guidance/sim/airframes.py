@@ -1,0 +1,397 @@
+"""Airframe metadata: the limits the guidance may command, and the inner-loop gains.
+
+One YAML file per airframe, ``aircraft/<name>/airframe.yaml`` (found through
+:func:`cpf_guidance.resources.aircraft_root`), loaded into a frozen :class:`AirframeSpec`.
+The file is in degrees where a human writes angles (``bank_limit_deg``, ``pitch_max_deg``),
+the spec in SI and radians (``bank_limit_rad``); gains are per radian in both.
+
+File layout (every key of every section is required unless marked optional)::
+
+    name: cpfuav
+    jsbsim:                     # optional: absent for kinematic-only airframes (unicycle)
+      model: cpfuav             # JSBSim model name
+      source: project           # project: aircraft/<model>/<model>.xml;
+                                # jsbsim: the JSBSim package's own model, with the inner
+                                # loops inserted at load time
+    limits:                     # what the guidance may command
+      bank_limit_deg, airspeed_min_mps, airspeed_cruise_mps, airspeed_max_mps,
+      stall_speed_mps, climb_rate_max_mps, sink_rate_max_mps
+    envelope:                   # optional: when a 6-DOF run is declared lost
+      alpha_stall_deg, stall_time_s, roll_max_deg, pitch_max_deg, airspeed_never_exceed_mps
+    gains:                      # optional: the inner loops (aircraft/systems/cpf_inner_loops.xml)
+      roll_kp, roll_rate_kp, ... (see InnerLoopGains)
+
+:meth:`AirframeSpec.with_overrides` takes the same keys, either nested by section
+(``{"gains": {"roll_kp": 3.0}}``) or flat (``{"roll_kp": 3.0, "bank_limit_deg": 30}``):
+a mission file may override any limit or gain; an unknown key is a ``ValueError`` that
+names it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import yaml
+
+from cpf_guidance.resources import aircraft_root
+
+__all__ = [
+    "ModelSource",
+    "InnerLoopGains",
+    "EnvelopeLimits",
+    "AirframeSpec",
+    "load_airframe",
+    "airframe_from_mapping",
+    "available_airframes",
+]
+
+
+class ModelSource(enum.Enum):
+    """Where the JSBSim model of an airframe comes from."""
+
+    PROJECT = "project"  # aircraft/<model>/<model>.xml, includes the inner loops itself
+    JSBSIM = "jsbsim"  # the JSBSim package's model; the inner loops are inserted at load
+
+
+@dataclass(frozen=True, slots=True)
+class InnerLoopGains:
+    """Gains and internal limits of the inner loops (``ap/gains/*``, ``ap/limits/*``).
+
+    The equations are at the top of ``aircraft/systems/cpf_inner_loops.xml``. Units: per
+    radian and SI; normalized surface and throttle units ("norm") are JSBSim's [-1, 1]
+    (throttle [0, 1]).
+
+    Attributes
+    ----------
+    roll_kp : 1/s, roll-rate command per bank error.
+    roll_rate_kp, roll_rate_ki, roll_rate_kd : aileron PID on roll-rate error (s/rad, 1/rad,
+        s²/rad).
+    roll_rate_max_rad_s : roll-rate command limit, rad/s.
+    alt_kp : 1/s, climb-rate command per altitude error.
+    climb_kp, climb_ki : pitch command per climb-rate error (rad s/m, rad/m).
+    pitch_kp : 1/s, pitch-rate command per pitch error.
+    pitch_rate_kp, pitch_rate_ki : elevator PID on pitch-rate error (s/rad, 1/rad).
+    pitch_rate_max_rad_s : pitch-rate command limit, rad/s.
+    pitch_min_rad, pitch_max_rad : pitch command limits, rad.
+    elevator_bank_ff : elevator (norm) per unit of (1/cos φ − 1), nose-up positive.
+    speed_kp, speed_ki : throttle PI on airspeed error (s/m, 1/m).
+    throttle_climb_ff : throttle per commanded climb rate, s/m.
+    throttle_min, throttle_max : throttle clip, [0, 1].
+    yaw_rate_kr : rudder (norm) per washed-out yaw rate, s/rad.
+    yaw_washout_tau_s : washout time constant, s (the corner frequency is 1/tau).
+    yaw_beta_k : rudder (norm) per sideslip, 1/rad.
+    aileron_max, elevator_max, rudder_max : surface command clips (norm).
+    """
+
+    roll_kp: float
+    roll_rate_kp: float
+    roll_rate_ki: float
+    roll_rate_kd: float
+    roll_rate_max_rad_s: float
+    alt_kp: float
+    climb_kp: float
+    climb_ki: float
+    pitch_kp: float
+    pitch_rate_kp: float
+    pitch_rate_ki: float
+    pitch_rate_max_rad_s: float
+    pitch_min_rad: float
+    pitch_max_rad: float
+    elevator_bank_ff: float
+    speed_kp: float
+    speed_ki: float
+    throttle_climb_ff: float
+    throttle_min: float
+    throttle_max: float
+    yaw_rate_kr: float
+    yaw_washout_tau_s: float
+    yaw_beta_k: float
+    aileron_max: float
+    elevator_max: float
+    rudder_max: float
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            if not math.isfinite(getattr(self, f.name)):
+                raise ValueError(f"gains.{f.name} must be finite")
+        if not self.pitch_min_rad < 0.0 < self.pitch_max_rad:
+            raise ValueError("gains: need pitch_min_deg < 0 < pitch_max_deg")
+        if not 0.0 <= self.throttle_min < self.throttle_max <= 1.0:
+            raise ValueError("gains: need 0 <= throttle_min < throttle_max <= 1")
+        for name in ("roll_rate_max_rad_s", "pitch_rate_max_rad_s", "yaw_washout_tau_s",
+                     "aileron_max", "elevator_max", "rudder_max"):
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f"gains.{name} must be > 0")
+
+
+@dataclass(frozen=True, slots=True)
+class EnvelopeLimits:
+    """When a 6-DOF run counts as lost (see ``JsbsimAircraft.check_envelope``).
+
+    Attributes
+    ----------
+    alpha_stall_rad : angle of attack beyond which the wing is stalled, rad.
+    stall_time_s : how long airspeed below stall or alpha beyond stall may last, s.
+    roll_max_rad, pitch_max_rad : attitude beyond which the aircraft is out of control, rad.
+    airspeed_never_exceed_mps : true airspeed beyond which the airframe is lost, m/s.
+    """
+
+    alpha_stall_rad: float
+    stall_time_s: float
+    roll_max_rad: float
+    pitch_max_rad: float
+    airspeed_never_exceed_mps: float
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"envelope.{f.name} must be finite and > 0")
+
+
+@dataclass(frozen=True, slots=True)
+class AirframeSpec:
+    """One airframe's metadata, SI units and radians.
+
+    Attributes
+    ----------
+    name : airframe name (its folder under ``aircraft/``).
+    jsbsim_model : JSBSim model name, or None for a kinematic-only airframe.
+    jsbsim_source : where that model comes from (:class:`ModelSource`), None with no model.
+    bank_limit_rad : largest bank the guidance may command, rad.
+    airspeed_min_mps, airspeed_cruise_mps, airspeed_max_mps : airspeeds the guidance may
+        command (true airspeed), m/s; cruise is the nominal one.
+    stall_speed_mps : level-flight stall speed (1 g), m/s.
+    climb_rate_max_mps, sink_rate_max_mps : vertical-speed limits of the altitude loop,
+        m/s, both positive.
+    envelope : :class:`EnvelopeLimits`, or None.
+    gains : :class:`InnerLoopGains`, or None (kinematic-only airframes).
+    """
+
+    name: str
+    jsbsim_model: str | None
+    jsbsim_source: ModelSource | None
+    bank_limit_rad: float
+    airspeed_min_mps: float
+    airspeed_cruise_mps: float
+    airspeed_max_mps: float
+    stall_speed_mps: float
+    climb_rate_max_mps: float
+    sink_rate_max_mps: float
+    envelope: EnvelopeLimits | None = None
+    gains: InnerLoopGains | None = None
+
+    def __post_init__(self) -> None:
+        where = f"airframe '{self.name}'"
+        if (self.jsbsim_model is None) != (self.jsbsim_source is None):
+            raise ValueError(f"{where}: jsbsim model and source go together")
+        if self.jsbsim_model is not None and (self.gains is None or self.envelope is None):
+            raise ValueError(f"{where}: a JSBSim airframe needs 'gains' and 'envelope'")
+        for name in ("bank_limit_rad", "airspeed_min_mps", "airspeed_cruise_mps",
+                     "airspeed_max_mps", "stall_speed_mps", "climb_rate_max_mps",
+                     "sink_rate_max_mps"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"{where}: {name} must be finite and > 0, got {v}")
+        if self.bank_limit_rad >= math.radians(85.0):
+            raise ValueError(f"{where}: bank_limit_deg must be < 85")
+        if not (self.airspeed_min_mps <= self.airspeed_cruise_mps <= self.airspeed_max_mps):
+            raise ValueError(f"{where}: need airspeed_min <= airspeed_cruise <= airspeed_max")
+        if self.stall_speed_mps > self.airspeed_min_mps:
+            raise ValueError(f"{where}: stall_speed_mps above airspeed_min_mps")
+        if self.envelope is not None and self.envelope.roll_max_rad <= self.bank_limit_rad:
+            raise ValueError(f"{where}: envelope roll_max_deg must exceed bank_limit_deg")
+
+    @property
+    def has_jsbsim(self) -> bool:
+        """True when the airframe has a JSBSim model (and so gains and an envelope)."""
+        return self.jsbsim_model is not None
+
+    def with_overrides(self, overrides: Mapping[str, Any]) -> AirframeSpec:
+        """A copy with some limits or gains replaced (YAML keys and units, e.g. degrees).
+
+        Parameters
+        ----------
+        overrides : mapping, either by section (``{"limits": {...}, "gains": {...},
+            "envelope": {...}}``) or flat (``{"bank_limit_deg": 30, "roll_kp": 3.0}``),
+            or a mix.
+
+        Raises
+        ------
+        ValueError
+            On an unknown key (named in the message), a non-numeric value, or values that
+            break the spec's consistency checks.
+        """
+        flat: dict[str, Any] = {}
+        for key, value in overrides.items():
+            if key in _SECTIONS:
+                if not isinstance(value, Mapping):
+                    raise ValueError(f"airframe override '{key}' must be a mapping")
+                for sub, v in value.items():
+                    if sub not in _SECTIONS[key]:
+                        raise ValueError(
+                            f"unknown airframe override '{key}.{sub}' for airframe "
+                            f"'{self.name}'; known {key} keys: {sorted(_SECTIONS[key])}")
+                    flat[sub] = v
+            elif key in _KEY_SECTION:
+                flat[key] = value
+            else:
+                raise ValueError(
+                    f"unknown airframe override '{key}' for airframe '{self.name}'; known "
+                    f"keys: {sorted(_KEY_SECTION)} (or the sections {sorted(_SECTIONS)})")
+        top: dict[str, Any] = {}
+        sub_changes: dict[str, dict[str, Any]] = {"gains": {}, "envelope": {}}
+        for key, value in flat.items():
+            section = _KEY_SECTION[key]
+            attr, conv = _SECTIONS[section][key]
+            number = _number(value, f"airframe override '{key}'")
+            if section == "limits":
+                top[attr] = conv(number)
+            else:
+                if getattr(self, section) is None:
+                    raise ValueError(
+                        f"airframe override '{key}': airframe '{self.name}' has no {section}")
+                sub_changes[section][attr] = conv(number)
+        for section, changes in sub_changes.items():
+            if changes:
+                top[section] = dataclasses.replace(getattr(self, section), **changes)
+        return dataclasses.replace(self, **top)
+
+
+def _ident(x: float) -> float:
+    return x
+
+
+_Conv = Callable[[float], float]
+_LIMITS: dict[str, tuple[str, _Conv]] = {
+    "bank_limit_deg": ("bank_limit_rad", math.radians),
+    "airspeed_min_mps": ("airspeed_min_mps", _ident),
+    "airspeed_cruise_mps": ("airspeed_cruise_mps", _ident),
+    "airspeed_max_mps": ("airspeed_max_mps", _ident),
+    "stall_speed_mps": ("stall_speed_mps", _ident),
+    "climb_rate_max_mps": ("climb_rate_max_mps", _ident),
+    "sink_rate_max_mps": ("sink_rate_max_mps", _ident),
+}
+_ENVELOPE: dict[str, tuple[str, _Conv]] = {
+    "alpha_stall_deg": ("alpha_stall_rad", math.radians),
+    "stall_time_s": ("stall_time_s", _ident),
+    "roll_max_deg": ("roll_max_rad", math.radians),
+    "pitch_max_deg": ("pitch_max_rad", math.radians),
+    "airspeed_never_exceed_mps": ("airspeed_never_exceed_mps", _ident),
+}
+
+
+def _gain_keys() -> dict[str, tuple[str, _Conv]]:
+    keys: dict[str, tuple[str, _Conv]] = {}
+    for f in dataclasses.fields(InnerLoopGains):
+        if f.name.endswith("_rad_s"):
+            keys[f.name[: -len("_rad_s")] + "_deg_s"] = (f.name, math.radians)
+        elif f.name.endswith("_rad"):
+            keys[f.name[: -len("_rad")] + "_deg"] = (f.name, math.radians)
+        else:
+            keys[f.name] = (f.name, _ident)
+    return keys
+
+
+_GAINS = _gain_keys()
+_SECTIONS: dict[str, dict[str, tuple[str, _Conv]]] = {
+    "limits": _LIMITS,
+    "envelope": _ENVELOPE,
+    "gains": _GAINS,
+}
+_KEY_SECTION: dict[str, str] = {k: s for s, table in _SECTIONS.items() for k in table}
+
+
+def _number(value: Any, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{what} must be a number, got {value!r}")
+    return float(value)
+
+
+def _section(data: Mapping[str, Any], section: str, name: str, cls: type) -> Any:
+    raw = data[section]
+    if not isinstance(raw, Mapping):
+        raise ValueError(f"airframe '{name}': '{section}' must be a mapping")
+    table = _SECTIONS[section]
+    unknown = sorted(set(raw) - set(table))
+    if unknown:
+        raise ValueError(f"airframe '{name}': unknown key '{section}.{unknown[0]}'")
+    missing = sorted(set(table) - set(raw))
+    if missing:
+        raise ValueError(f"airframe '{name}': missing key '{section}.{missing[0]}'")
+    values = {attr: conv(_number(raw[key], f"airframe '{name}': {section}.{key}"))
+              for key, (attr, conv) in table.items()}
+    if cls is dict:
+        return values
+    return cls(**values)
+
+
+def airframe_from_mapping(data: Mapping[str, Any]) -> AirframeSpec:
+    """Build an :class:`AirframeSpec` from the parsed YAML layout of the module docstring.
+
+    Raises
+    ------
+    ValueError
+        Naming the airframe and the offending key.
+    """
+    if not isinstance(data, Mapping) or not isinstance(data.get("name"), str):
+        raise ValueError("airframe file: top level must be a mapping with a 'name' string")
+    name = data["name"]
+    unknown = sorted(set(data) - {"name", "jsbsim", "limits", "envelope", "gains"})
+    if unknown:
+        raise ValueError(f"airframe '{name}': unknown top-level key '{unknown[0]}'")
+    if "limits" not in data:
+        raise ValueError(f"airframe '{name}': missing section 'limits'")
+    model = source = None
+    if "jsbsim" in data:
+        js = data["jsbsim"]
+        if not isinstance(js, Mapping) or set(js) != {"model", "source"}:
+            raise ValueError(f"airframe '{name}': 'jsbsim' needs exactly 'model' and 'source'")
+        model = str(js["model"])
+        try:
+            source = ModelSource(js["source"])
+        except ValueError:
+            raise ValueError(
+                f"airframe '{name}': jsbsim.source must be one of "
+                f"{[m.value for m in ModelSource]}, got {js['source']!r}") from None
+    limits = _section(data, "limits", name, dict)
+    envelope = (_section(data, "envelope", name, EnvelopeLimits)
+                if "envelope" in data else None)
+    gains = _section(data, "gains", name, InnerLoopGains) if "gains" in data else None
+    return AirframeSpec(name=name, jsbsim_model=model, jsbsim_source=source,
+                        envelope=envelope, gains=gains, **limits)
+
+
+def load_airframe(name: str, root: Path | None = None) -> AirframeSpec:
+    """Load ``<root>/<name>/airframe.yaml`` (root defaults to the project's aircraft/).
+
+    Raises
+    ------
+    ValueError
+        If there is no such airframe, or its file is invalid (the message names the key).
+    """
+    base = aircraft_root() if root is None else Path(root)
+    if not name or "/" in name or "\\" in name or name.startswith("."):
+        raise ValueError(f"invalid airframe name {name!r}")
+    path = base / name / "airframe.yaml"
+    if not path.is_file():
+        raise ValueError(f"unknown airframe '{name}' (no {path}); known: "
+                         f"{available_airframes(base)}")
+    with path.open(encoding="utf-8") as fh:
+        data = yaml.safe_load(fh)
+    spec = airframe_from_mapping(data)
+    if spec.name != name:
+        raise ValueError(f"{path}: name '{spec.name}' does not match its folder '{name}'")
+    return spec
+
+
+def available_airframes(root: Path | None = None) -> list[str]:
+    """Names of the airframes that have an ``airframe.yaml`` under ``root``."""
+    base = aircraft_root() if root is None else Path(root)
+    return sorted(p.parent.name for p in base.glob("*/airframe.yaml"))
