@@ -29,6 +29,12 @@ def duration(short_s: float, full_s: float) -> float:
 
 
 @pytest.fixture
+def sim_duration() -> Callable[[float, float], float]:
+    """``sim_duration(short_s, full_s)``: the full duration with CPF_LONG_TESTS=1."""
+    return duration
+
+
+@pytest.fixture
 def make_aircraft() -> Callable[..., JsbsimAircraft]:
     """Factory: a trimmed, engaged aircraft of an airframe at its cruise speed."""
 
