@@ -197,6 +197,41 @@ class LocalTangentPlane:
             d += err
         return lat, lon, h0 + alt_m
 
+    def geodetic_to_local_and_axes(
+            self, lat_deg: float, lon_deg: float,
+            h_m: float) -> tuple[float, float, float, float, float, float, float]:
+        """:meth:`geodetic_to_local` and the horizontal block of :meth:`ned_axes_at`, at once.
+
+        The hot path of a simulation: one set of trigonometric calls for both.
+
+        Returns
+        -------
+        (north_m, east_m, alt_m, m00, m01, m10, m11)
+            The local-frame point, and the 2x2 block ``[[m00, m01], [m10, m11]]`` that maps
+            a horizontal (north, east) vector in the local-level axes at the point to the
+            origin's (north, east) axes.
+        """
+        lat = math.radians(lat_deg)
+        lon = math.radians(lon_deg)
+        sl, cl = math.sin(lat), math.cos(lat)
+        so, co = math.sin(lon), math.cos(lon)
+        h0 = self.origin.alt_m
+        n = WGS84_A_M / math.sqrt(1.0 - _E2 * sl * sl)
+        x0, y0, z0 = self._ecef0
+        dx = (n + h0) * cl * co - x0
+        dy = (n + h0) * cl * so - y0
+        dz = (n * (1.0 - _E2) + h0) * sl - z0
+        r = self._rot
+        # local-level north axis (-sl co, -sl so, cl) and east axis (-so, co, 0) in ECEF
+        nx, ny = -sl * co, -sl * so
+        return (r[0] * dx + r[1] * dy + r[2] * dz,
+                r[3] * dx + r[4] * dy,
+                h_m - h0,
+                r[0] * nx + r[1] * ny + r[2] * cl,
+                -r[0] * so + r[1] * co,
+                r[3] * nx + r[4] * ny,
+                -r[3] * so + r[4] * co)
+
     def ned_axes_at(self, lat_deg: float, lon_deg: float) -> tuple[float, ...]:
         """Rotation from the NED axes at (lat, lon) to the origin's NED axes, row-major 3x3.
 

@@ -516,19 +516,18 @@ class JsbsimAircraft:
         lat = self._n_lat.get_double_value()
         lon = self._n_lon.get_double_value()
         h = self._n_alt.get_double_value() * FT
-        north, east, alt = self._ltp.geodetic_to_local(lat, lon, h)
-        m = self._ltp.ned_axes_at(lat, lon)
+        north, east, alt, m00, m01, m10, m11 = self._ltp.geodetic_to_local_and_axes(lat, lon, h)
         vn_l = self._n_vn.get_double_value() * FT
         ve_l = self._n_ve.get_double_value() * FT
         wn_l = self._n_wn.get_double_value() * FT
         we_l = self._n_we.get_double_value() * FT
-        yaw = math.remainder(self._n_psi.get_double_value() + math.atan2(m[3], m[0]),
+        yaw = math.remainder(self._n_psi.get_double_value() + math.atan2(m10, m00),
                              math.tau)
         return AircraftState(
             t_s=self._n_time.get_double_value(),
             lat_deg=lat, lon_deg=lon, alt_m=alt, north_m=north, east_m=east,
-            vn_mps=m[0] * vn_l + m[1] * ve_l,
-            ve_mps=m[3] * vn_l + m[4] * ve_l,
+            vn_mps=m00 * vn_l + m01 * ve_l,
+            ve_mps=m10 * vn_l + m11 * ve_l,
             vd_mps=self._n_vd.get_double_value() * FT,
             airspeed_mps=self._n_vt.get_double_value() * FT,
             roll_rad=self._n_phi.get_double_value(),
@@ -543,8 +542,8 @@ class JsbsimAircraft:
             rudder_norm=self._n_rud.get_double_value(),
             alpha_rad=self._n_alpha.get_double_value(),
             beta_rad=self._n_beta.get_double_value(),
-            wind_n_mps=m[0] * wn_l + m[1] * we_l,
-            wind_e_mps=m[3] * wn_l + m[4] * we_l,
+            wind_n_mps=m00 * wn_l + m01 * we_l,
+            wind_e_mps=m10 * wn_l + m11 * we_l,
             wind_d_mps=self._n_wd.get_double_value() * FT,
         )
 
@@ -555,10 +554,10 @@ class JsbsimAircraft:
         Inverts exactly the horizontal block that :meth:`state` applies, so a wind set
         here reads back unchanged from the state at the same position.
         """
-        m = self._ltp.ned_axes_at(self._n_lat.get_double_value(),
-                                  self._n_lon.get_double_value())
-        det = m[0] * m[4] - m[1] * m[3]
-        return (m[4] * n - m[1] * e) / det, (m[0] * e - m[3] * n) / det
+        *_, m00, m01, m10, m11 = self._ltp.geodetic_to_local_and_axes(
+            self._n_lat.get_double_value(), self._n_lon.get_double_value(), 0.0)
+        det = m00 * m11 - m01 * m10
+        return (m11 * n - m01 * e) / det, (m00 * e - m10 * n) / det
 
     def set_wind(self, north_mps: float, east_mps: float, down_mps: float = 0.0) -> None:
         """Steady wind (velocity of the air mass), m/s, in the origin's axes.

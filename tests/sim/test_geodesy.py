@@ -100,3 +100,16 @@ def test_invalid_values() -> None:
         GeodeticOrigin(0.0, 0.0, math.nan)
     with pytest.raises(ValueError, match="airspeed_mps"):
         StartState(0.0, 0.0, 100.0, 0.0, 0.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(origins, offsets)
+def test_hot_path_matches_general_functions(origin: GeodeticOrigin,
+                                            off: tuple[float, float, float]) -> None:
+    """geodetic_to_local_and_axes == geodetic_to_local + ned_axes_at, to 1e-9 (m, -)."""
+    ltp = LocalTangentPlane(origin)
+    lat, lon, h = ltp.local_to_geodetic(*off)
+    n, e, a, m00, m01, m10, m11 = ltp.geodetic_to_local_and_axes(lat, lon, h)
+    assert (n, e, a) == pytest.approx(ltp.geodetic_to_local(lat, lon, h), abs=1e-9)
+    m = ltp.ned_axes_at(lat, lon)
+    assert (m00, m01, m10, m11) == pytest.approx((m[0], m[1], m[3], m[4]), abs=1e-12)
