@@ -36,8 +36,8 @@ gains:
   pitch_min_deg: -15.0
   pitch_max_deg: 15.0
   elevator_bank_ff: 0.0
-  speed_kp: 0.1
-  speed_ki: 0.006
+  speed_kp: 0.2
+  speed_ki: 0.01
   throttle_climb_ff: 0.0
   throttle_min: 0.0
   throttle_max: 1.0

@@ -1,0 +1,103 @@
+"""Measure an airframe's trimmed level-flight envelope with JsbsimAircraft.
+
+For a grid of true airspeeds, try the trim into straight and level flight at one altitude
+(the same trim every run uses: cpf_guidance.sim.jsbsim_aircraft), print alpha, pitch,
+throttle and elevator of each trim, then bisect the lowest and highest trimmable airspeed
+to 0.05 m/s. A trim "fails" when JSBSim's trim fails or when it ends beyond the airframe's
+stall alpha (TrimError).
+
+Usage::
+
+    python tools/airframe_envelope.py cpfuav [--alt 100] [--origin-alt 0] [--lo 5 --hi 40]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from cpf_guidance.sim.airframes import AirframeSpec, load_airframe  # noqa: E402
+from cpf_guidance.sim.geodesy import GeodeticOrigin, StartState  # noqa: E402
+from cpf_guidance.sim.jsbsim_aircraft import JsbsimAircraft, TrimError  # noqa: E402
+
+
+def try_trim(spec: AirframeSpec, v: float, alt_m: float,
+             origin: GeodeticOrigin) -> JsbsimAircraft | None:
+    """The aircraft trimmed at ``v`` m/s, or None when the trim fails."""
+    try:
+        return JsbsimAircraft(spec, StartState(0.0, 0.0, alt_m, 0.0, v), origin)
+    except TrimError:
+        return None
+
+
+def boundary(spec: AirframeSpec, good: float, bad: float, alt_m: float,
+             origin: GeodeticOrigin, tol: float = 0.05) -> float:
+    """Bisect between a trimmable and an untrimmable speed; return the trimmable side."""
+    while abs(bad - good) > tol:
+        mid = 0.5 * (good + bad)
+        if try_trim(spec, mid, alt_m, origin) is None:
+            bad = mid
+        else:
+            good = mid
+    return good
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("airframe")
+    ap.add_argument("--alt", type=float, default=100.0, help="altitude above origin, m")
+    ap.add_argument("--origin-alt", type=float, default=0.0,
+                    help="origin height above the ellipsoid, m (0 = sea level, ISA)")
+    ap.add_argument("--lat", type=float, default=47.0)
+    ap.add_argument("--lo", type=float, default=None, help="lowest grid speed, m/s")
+    ap.add_argument("--hi", type=float, default=None, help="highest grid speed, m/s")
+    ap.add_argument("--step", type=float, default=None, help="grid step, m/s")
+    args = ap.parse_args(argv)
+
+    spec = load_airframe(args.airframe)
+    origin = GeodeticOrigin(args.lat, 8.0, args.origin_alt)
+    lo = args.lo if args.lo is not None else 0.6 * spec.stall_speed_mps
+    hi = args.hi if args.hi is not None else 1.6 * spec.airspeed_max_mps
+    step = args.step if args.step is not None else round(max(0.5, (hi - lo) / 30), 1)
+    print(f"# {spec.name}: trimmed straight and level flight at {args.alt:.0f} m above an "
+          f"origin at {args.origin_alt:.0f} m (ISA), lat {args.lat}")
+    print(f"{'V m/s':>7} {'alpha°':>7} {'pitch°':>7} {'throttle':>8} {'elev':>7} "
+          f"{'p.trim':>7}")
+    grid = [lo + i * step for i in range(int((hi - lo) / step) + 1)]
+    ok: list[float] = []
+    for v in grid:
+        ac = try_trim(spec, v, args.alt, origin)
+        if ac is None:
+            print(f"{v:7.2f}   trim fails")
+            continue
+        ok.append(v)
+        f = ac.fdm
+        print(f"{v:7.2f} {math.degrees(f['aero/alpha-rad']):7.2f} "
+              f"{math.degrees(f['attitude/theta-rad']):7.2f} "
+              f"{f['fcs/throttle-cmd-norm']:8.3f} {f['fcs/elevator-pos-norm']:7.3f} "
+              f"{f['fcs/pitch-trim-cmd-norm']:7.3f}")
+    if not ok:
+        print("no trimmable speed on the grid")
+        return 1
+    vmin, vmax = min(ok), max(ok)
+    below = [v for v in grid if v < vmin]
+    above = [v for v in grid if v > vmax]
+    vmin = boundary(spec, vmin, below[-1], args.alt, origin) if below else vmin
+    vmax = boundary(spec, vmax, above[0], args.alt, origin) if above else vmax
+    cruise = try_trim(spec, spec.airspeed_cruise_mps, args.alt, origin)
+    print()
+    print(f"lowest trimmable airspeed : {vmin:.2f} m/s" + ("" if below else " (grid edge)"))
+    print(f"highest trimmable airspeed: {vmax:.2f} m/s" + ("" if above else " (grid edge)"))
+    if cruise is not None:
+        f = cruise.fdm
+        print(f"cruise {spec.airspeed_cruise_mps:.1f} m/s: throttle "
+              f"{f['fcs/throttle-cmd-norm']:.3f}, alpha {math.degrees(f['aero/alpha-rad']):.2f}°")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
