@@ -11,9 +11,10 @@
 
   Ixx: a real 16" propeller plus motor rotor is about 4e-4 kg m^2. JSBSim's trim marches the
   engine to a steady state with a 0.5 s explicit step (FGPropulsion::GetSteadyState), which
-  diverges for a stiff, light rotor; 0.006 slug ft^2 (0.0081 kg m^2) keeps it stable (trims
-  failed below about 0.005 slug ft^2, JSBSim issue #191). The price is a slower RPM response (about 1 s) and a larger
-  gyroscopic moment than the real propeller.
+  diverges for a stiff, light rotor (JSBSim issue #191): with this motor the trim fails at
+  0.001 slug ft^2 and succeeds from 0.002 (measured). 0.006 slug ft^2 (0.0081 kg m^2)
+  keeps a 3x margin and the project's rule (>= 0.005); the price is a slower RPM
+  response (t63 about 1.3 s) and a larger gyroscopic moment than the real propeller's.
 -->
 <propeller name="cpfuav_prop16x10">
   <ixx unit="SLUG*FT2"> 0.006 </ixx>
