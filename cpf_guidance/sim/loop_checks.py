@@ -100,7 +100,7 @@ class TurbulenceResult:
 
 
 def _steps(aircraft: JsbsimAircraft, seconds: float) -> int:
-    return int(round(seconds / aircraft.dt_s))
+    return round(seconds / aircraft.dt_s)
 
 
 def bank_step(aircraft: JsbsimAircraft, step_rad: float = math.radians(30.0),

@@ -194,12 +194,12 @@ def test_seeds_determine_turbulence(make_aircraft) -> None:
         ac.set_turbulence("tustin", "light")
     tracks: list[list[tuple[float, ...]]] = [[], [], []]
     for _ in range(20 * 10):  # 20 s, sampled at 10 Hz
-        for ac, track in zip(fleet, tracks):
+        for ac, track in zip(fleet, tracks, strict=True):
             ac.step(12)
             s = ac.state()
             track.append((s.north_m, s.east_m, s.alt_m, s.wind_n_mps, s.wind_d_mps))
     assert tracks[0] == tracks[1]
-    diff = max(abs(a[4] - b[4]) for a, b in zip(tracks[0], tracks[2]))
+    diff = max(abs(a[4] - b[4]) for a, b in zip(tracks[0], tracks[2], strict=True))
     assert diff > 0.5  # vertical gusts differ by more than 0.5 m/s somewhere
     assert jsbsim_seeds(7) != jsbsim_seeds(8)
     assert all(0 <= x < 2**31 for x in jsbsim_seeds(7))
@@ -267,7 +267,7 @@ def test_local_frame_consistent_far_from_origin(make_aircraft, origin) -> None:
     ac = make_aircraft("cpfuav", north_m=0.0, east_m=20_000.0, heading_rad=0.0)
     s = ac.state()
     ltp = LocalTangentPlane(origin)
-    n, e, a = ltp.geodetic_to_local(s.lat_deg, s.lon_deg, s.alt_m + origin.alt_m)
+    n, e, _ = ltp.geodetic_to_local(s.lat_deg, s.lon_deg, s.alt_m + origin.alt_m)
     assert (n, e) == pytest.approx((s.north_m, s.east_m), abs=1e-6)
     assert s.east_m == pytest.approx(20_000.0, abs=1e-3)
     assert math.degrees(s.yaw_rad) == pytest.approx(0.0, abs=0.01)
