@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import enum
 import math
+import shutil
 import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -249,6 +250,17 @@ def _patched_model_xml(src: Path, dst: Path) -> None:
     tree.write(dst, encoding="utf-8", xml_declaration=True)
 
 
+def _link_or_copy(src: Path, dst: Path) -> None:
+    """Symlink ``src`` at ``dst``; copy it where symlinks are not allowed (Windows)."""
+    try:
+        dst.symlink_to(src, src.is_dir())
+    except OSError:
+        if src.is_dir():
+            shutil.copytree(src, dst)
+        else:
+            shutil.copy2(src, dst)
+
+
 def _load_model(fdm: jsbsim.FGFDMExec, spec: AirframeSpec) -> None:
     """Load ``spec``'s JSBSim model into ``fdm`` (dt must already be set)."""
     model = spec.jsbsim_model
@@ -272,7 +284,7 @@ def _load_model(fdm: jsbsim.FGFDMExec, spec: AirframeSpec) -> None:
                 if entry.name == f"{model}.xml":
                     _patched_model_xml(entry, dst_dir / entry.name)
                 else:
-                    (dst_dir / entry.name).symlink_to(entry, entry.is_dir())
+                    _link_or_copy(entry, dst_dir / entry.name)
             ok = fdm.load_model_with_paths(model, tmp, engines, systems)
     if not ok:
         raise ModelLoadError(f"airframe '{spec.name}': JSBSim could not load model '{model}'")
