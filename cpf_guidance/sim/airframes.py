@@ -43,6 +43,7 @@ from cpf_guidance.resources import aircraft_root
 
 __all__ = [
     "ModelSource",
+    "UnknownAirframeError",
     "InnerLoopGains",
     "EnvelopeLimits",
     "AirframeSpec",
@@ -50,6 +51,17 @@ __all__ = [
     "airframe_from_mapping",
     "available_airframes",
 ]
+
+
+class UnknownAirframeError(ValueError, KeyError):
+    """No airframe of that name under the aircraft folder.
+
+    A ``ValueError`` like every other airframe error, and also a ``KeyError`` so that code
+    looking an airframe up by name can treat it as a missing key.
+    """
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0]) if self.args else ""
 
 
 class ModelSource(enum.Enum):
@@ -373,16 +385,18 @@ def load_airframe(name: str, root: Path | None = None) -> AirframeSpec:
 
     Raises
     ------
+    UnknownAirframeError
+        If there is no such airframe (a ValueError and a KeyError).
     ValueError
-        If there is no such airframe, or its file is invalid (the message names the key).
+        If the name or the file is invalid (the message names the key).
     """
     base = aircraft_root() if root is None else Path(root)
     if not name or "/" in name or "\\" in name or name.startswith("."):
         raise ValueError(f"invalid airframe name {name!r}")
     path = base / name / "airframe.yaml"
     if not path.is_file():
-        raise ValueError(f"unknown airframe '{name}' (no {path}); known: "
-                         f"{available_airframes(base)}")
+        raise UnknownAirframeError(f"unknown airframe '{name}' (no {path}); known: "
+                                   f"{available_airframes(base)}")
     with path.open(encoding="utf-8") as fh:
         data = yaml.safe_load(fh)
     spec = airframe_from_mapping(data)

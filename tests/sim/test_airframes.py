@@ -13,6 +13,7 @@ from cpf_guidance.sim.airframes import (
     AirframeSpec,
     InnerLoopGains,
     ModelSource,
+    UnknownAirframeError,
     airframe_from_mapping,
     available_airframes,
     load_airframe,
@@ -31,7 +32,7 @@ def test_shipped_airframes_load() -> None:
     uni = load_airframe("unicycle")
     assert not uni.has_jsbsim and uni.gains is None and uni.envelope is None
     assert uni.bank_limit_rad == pytest.approx(math.radians(60.0))
-    assert (uni.airspeed_min_mps, uni.airspeed_max_mps) == (3.0, 30.0)
+    assert (uni.airspeed_min_mps, uni.airspeed_max_mps) == (1.0, 30.0)
 
 
 def test_c172p_folder_holds_only_metadata() -> None:
@@ -102,6 +103,12 @@ def test_file_errors_name_the_key(tmp_path: Path) -> None:
         airframe_from_mapping(raw)
     with pytest.raises(ValueError, match="unknown airframe 'nope'"):
         load_airframe("nope")
+    with pytest.raises(KeyError):  # also a KeyError, for lookups by name
+        load_airframe("nope")
+    try:
+        load_airframe("nope")
+    except UnknownAirframeError as exc:
+        assert str(exc).startswith("unknown airframe 'nope'")
     with pytest.raises(ValueError, match="invalid airframe name"):
         load_airframe("../cpfuav")
     (tmp_path / "x").mkdir()
