@@ -47,8 +47,13 @@ def test_matches_bisection(q_ref, q_now, xi, beta, mu):
     assume(exact < 50.0)
     ref = bisect_first_violation(q_ref, q_now, xi, beta, mu, horizon=60.0, n=600_000)
     assert exact == pytest.approx(ref, abs=1e-6, rel=1e-9)
-    # just after the root the rule is violated, just before it is not
-    assert rule_violated(q_ref, q_now + xi * (exact + 1e-7), beta, mu)
+    # at a zero root the rule is violated now; at a positive root it is violated just after
+    # it (a violation at 0 may be momentary) and not just before
+    if exact == 0.0:  # violated now, or on the bound now and violated right after
+        m0 = rule_margin(q_ref, q_now, beta, mu)
+        assert m0 > 0.0 or (m0 == 0.0 and rule_violated(q_ref, q_now + xi * 1e-7, beta, mu))
+    else:
+        assert rule_violated(q_ref, q_now + xi * (exact + 1e-7), beta, mu)
     if exact > 1e-6:
         assert not rule_violated(q_ref, q_now + xi * (exact - 1e-6), beta, mu)
 
