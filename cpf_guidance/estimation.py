@@ -77,10 +77,10 @@ class TelemetryEstimator:
     One draw of six normals per call, like :class:`Estimator`."""
 
     def __init__(self, spec: NoiseSpec, rng: np.random.Generator, frame_s: float,
-                 origin_lat_deg: float, origin_lon_deg: float) -> None:
+                 origin_lat_deg: float, origin_lon_deg: float, origin_alt_m: float) -> None:
         self.spec = spec
         self.rng = rng
-        self.origin = (origin_lat_deg, origin_lon_deg)
+        self.origin = (origin_lat_deg, origin_lon_deg, origin_alt_m)
         self.lag_frames = int(round(spec.delay_s / frame_s)) if frame_s > 0 else 0
         self._buf: collections.deque = collections.deque()
 

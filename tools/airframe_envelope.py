@@ -21,7 +21,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cpf_guidance.sim.airframes import AirframeSpec, load_airframe  # noqa: E402
-from cpf_guidance.sim.geodesy import GeodeticOrigin, StartState  # noqa: E402
+from cpf_guidance.geodesy import GeodeticOrigin, StartState  # noqa: E402
 from cpf_guidance.sim.jsbsim_aircraft import JsbsimAircraft, TrimError  # noqa: E402
 
 

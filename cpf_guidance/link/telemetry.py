@@ -29,20 +29,21 @@ SYSTEM_TIME (2)           time_unix_usec = unix_epoch_us + t_us, or 0 when the e
                           (ArduPilot sends 0 without GPS time); time_boot_ms as above.
 ========================  =====================================================================
 
-Geodesy: the mission's local frame (x North, y East, MATH.md) is an equirectangular map at the
-mission origin with WGS84 radii of curvature at the origin's latitude
-(north = M(φ0)·Δφ, east = N(φ0)·cos φ0·Δλ), exactly invertible. It lives behind
-:func:`geodetic_to_local_ne` / :func:`local_ne_to_geodetic`, which take the origin as plain
-floats, so it can be unified with ``cpf_guidance.sim.geodesy`` later.
+Geodesy: the mission's local frame (x North, y East, MATH.md) is the one of
+:mod:`cpf_guidance.geodesy` (the tangent plane at the mission origin, heights along the
+ellipsoid normal), reached through :func:`geodetic_to_local_ne` / :func:`local_ne_to_geodetic`
+with the origin as plain floats; truth, stand-ins and companions all use it.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 from dataclasses import dataclass
 
 from cpf_guidance.core.types import VehicleEstimate, seconds
+from cpf_guidance.geodesy import GeodeticOrigin, LocalTangentPlane
 
 __all__ = [
     "TelemetryInput",
@@ -61,10 +62,6 @@ __all__ = [
     "yaw_sensor_cd",
 ]
 
-# WGS84
-_A_M = 6378137.0
-_F = 1.0 / 298.257223563
-_E2 = _F * (2.0 - _F)
 
 _F32 = struct.Struct("<f")
 
@@ -102,36 +99,30 @@ def yaw_sensor_cd(yaw_rad: float) -> int:
 
 
 # ---------------------------------------------------------------------------------------------
-# Geodesy (tiny, origin as plain floats; see the module docstring)
+# Geodesy: the mission's one local frame (cpf_guidance.geodesy), origin as plain floats
 # ---------------------------------------------------------------------------------------------
-def _radii_m(lat0_rad: float) -> tuple[float, float]:
-    s2 = math.sin(lat0_rad) ** 2
-    w = math.sqrt(1.0 - _E2 * s2)
-    meridian = _A_M * (1.0 - _E2) / (w * w * w)
-    prime_vertical = _A_M / w
-    return meridian, prime_vertical
+@functools.lru_cache(maxsize=64)
+def _plane(lat0: float, lon0: float, alt0: float) -> LocalTangentPlane:
+    return LocalTangentPlane(GeodeticOrigin(lat0, lon0, alt0))
 
 
 def geodetic_to_local_ne(
-    lat_deg: float, lon_deg: float, origin_lat_deg: float, origin_lon_deg: float
+    lat_deg: float, lon_deg: float, origin_lat_deg: float, origin_lon_deg: float,
+    origin_alt_m: float = 0.0,
 ) -> tuple[float, float]:
     """(north_m, east_m) of a point in the mission's local frame about the origin."""
-    lat0 = math.radians(origin_lat_deg)
-    m, n = _radii_m(lat0)
-    dlat = math.radians(lat_deg - origin_lat_deg)
-    dlon = math.radians((lon_deg - origin_lon_deg + 180.0) % 360.0 - 180.0)
-    return m * dlat, n * math.cos(lat0) * dlon
+    n, e, _ = _plane(origin_lat_deg, origin_lon_deg, origin_alt_m).geodetic_to_local(
+        lat_deg, lon_deg, origin_alt_m)
+    return n, e
 
 
 def local_ne_to_geodetic(
-    north_m: float, east_m: float, origin_lat_deg: float, origin_lon_deg: float
+    north_m: float, east_m: float, origin_lat_deg: float, origin_lon_deg: float,
+    origin_alt_m: float = 0.0,
 ) -> tuple[float, float]:
     """(lat_deg, lon_deg) of a point of the mission's local frame; inverse of the above."""
-    lat0 = math.radians(origin_lat_deg)
-    m, n = _radii_m(lat0)
-    lat = origin_lat_deg + math.degrees(north_m / m)
-    lon = origin_lon_deg + math.degrees(east_m / (n * math.cos(lat0)))
-    lon = (lon + 180.0) % 360.0 - 180.0
+    lat, lon, _ = _plane(origin_lat_deg, origin_lon_deg, origin_alt_m).local_to_geodetic(
+        north_m, east_m, 0.0)
     return lat, lon
 
 
@@ -380,7 +371,7 @@ def estimate_from_telemetry(
     None), with the 3-D speed reduced to its horizontal part.
     """
     north_m, east_m = geodetic_to_local_ne(
-        position.lat * 1e-7, position.lon * 1e-7, origin_lat_deg, origin_lon_deg
+        position.lat * 1e-7, position.lon * 1e-7, origin_lat_deg, origin_lon_deg, origin_alt_m
     )
     if local_position is not None:
         vn, ve = local_position.vx, local_position.vy

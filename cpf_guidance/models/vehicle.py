@@ -41,7 +41,7 @@ class UnicycleVehicle:
         from cpf_guidance.link.telemetry import TelemetryInput, local_ne_to_geodetic
 
         n, e, psi, v, phi = self.x
-        lat, lon = local_ne_to_geodetic(n, e, origin_lat_deg, origin_lon_deg)
+        lat, lon = local_ne_to_geodetic(n, e, origin_lat_deg, origin_lon_deg, origin_alt_m)
         vc, _ = self.u
         return TelemetryInput(
             t_us=self.t_us, lat_deg=lat, lon_deg=lon, alt_msl_m=origin_alt_m + self.altitude_m,

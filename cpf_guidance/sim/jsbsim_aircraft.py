@@ -6,7 +6,7 @@ c172p, get that include in a patched copy written to a temporary folder for the 
 trims it in level flight at the start state, engages the loops bumplessly, and then takes
 bank/altitude/airspeed commands, steps, and reports an :class:`AircraftState`.
 
-Frames and units: the mission's local frame of :mod:`cpf_guidance.sim.geodesy` (x North,
+Frames and units: the mission's local frame of :mod:`cpf_guidance.geodesy` (x North,
 y East, altitude above the mission origin, metres; heading from North, clockwise), SI and
 radians. JSBSim's feet and degrees stay inside this module. Horizontal velocities and
 winds are expressed in the origin's tangent-plane axes (so d(north_m)/dt = vn_mps), the
@@ -32,7 +32,7 @@ import numpy as np
 
 from cpf_guidance.resources import aircraft_root
 from cpf_guidance.sim.airframes import AirframeSpec, InnerLoopGains, ModelSource
-from cpf_guidance.sim.geodesy import GeodeticOrigin, LocalTangentPlane, StartState
+from cpf_guidance.geodesy import GeodeticOrigin, LocalTangentPlane, StartState
 
 __all__ = [
     "INNER_LOOPS_SYSTEM",

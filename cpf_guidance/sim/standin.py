@@ -127,7 +127,7 @@ def build_standin(mission: Mission, aid: int, vehicle: StandInVehicle, t0_us: in
     frame_s = 1.0 / mission.guidance.rate_hz
     estimator = TelemetryEstimator(noise_from_mission(mission.environment.noise),
                                    rng(mission.seed, aid, "estimation"), frame_s,
-                                   o.lat_deg, o.lon_deg)
+                                   o.lat_deg, o.lon_deg, o.alt_m)
     first = vehicle.truth_input(*origin)
     endpoint = ArduPlaneEndpoint(params, first, mode=mode)  # no draw: the first is at t0
     standin = StandIn(aid, vehicle, endpoint, estimator, origin)

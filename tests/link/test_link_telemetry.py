@@ -110,10 +110,17 @@ def test_time_fields():
 
 # -- geodesy --------------------------------------------------------------------------------
 def test_geodesy_scale_and_inverse():
-    n, _ = geodetic_to_local_ne(1.0, 0.0, 0.0, 0.0)
-    assert n == pytest.approx(110574.3, abs=1.0)  # WGS84, one degree of latitude at the equator
-    _, e = geodetic_to_local_ne(60.0, 1.0, 60.0, 0.0)
-    assert e == pytest.approx(55800.0, abs=1.0)
+    # the mission frame is the tangent plane of cpf_guidance.geodesy: near the origin a degree
+    # scales as the WGS84 radii of curvature (0.01° of latitude at the equator: 1105.743 m,
+    # 0.01° of longitude at 60°: 558.0 m), far out it is the plane's projection
+    n, _ = geodetic_to_local_ne(0.01, 0.0, 0.0, 0.0)
+    assert n == pytest.approx(1105.743, abs=0.01)
+    _, e = geodetic_to_local_ne(60.0, 0.01, 60.0, 0.0)
+    assert e == pytest.approx(558.0, abs=0.1)
+    from cpf_guidance.geodesy import GeodeticOrigin, LocalTangentPlane
+    plane = LocalTangentPlane(GeodeticOrigin(47.0, 8.0, 400.0))
+    assert geodetic_to_local_ne(47.1, 8.2, 47.0, 8.0, 400.0) == pytest.approx(
+        plane.geodetic_to_local(47.1, 8.2, 400.0)[:2], abs=1e-9)
     lat, lon = local_ne_to_geodetic(1234.5, -987.25, *ORIGIN[:2])
     back = geodetic_to_local_ne(lat, lon, *ORIGIN[:2])
     assert back == pytest.approx((1234.5, -987.25), abs=1e-7)
@@ -149,7 +156,7 @@ def test_estimate_recovers_the_state_within_stated_bounds(
     lat0, lon0, north, east, alt_rel, vn, ve, vd, roll, yaw, aspd, wn, we, wd, t_us
 ):
     alt0 = 100.0
-    lat, lon = local_ne_to_geodetic(north, east, lat0, lon0)
+    lat, lon = local_ne_to_geodetic(north, east, lat0, lon0, alt0)
     s = TelemetryInput(
         t_us=t_us,
         lat_deg=lat,

@@ -13,7 +13,7 @@ import pytest
 
 from cpf_guidance.resources import aircraft_root
 from cpf_guidance.sim.airframes import load_airframe
-from cpf_guidance.sim.geodesy import LocalTangentPlane, StartState
+from cpf_guidance.geodesy import LocalTangentPlane, StartState
 from cpf_guidance.sim.jsbsim_aircraft import (
     FlightOutcome,
     JsbsimAircraft,
