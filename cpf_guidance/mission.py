@@ -31,6 +31,7 @@ from cpf_guidance.core.agent import AgentParams, Limits
 from cpf_guidance.core.coordination import CoordinationParams, Mode, ProtocolKind
 from cpf_guidance.core.following import Feedforward, FollowingGains
 from cpf_guidance.core.graph import Graph, GraphError, chain, complete, ring, star
+from cpf_guidance.core.guard import GuardLimits, limits_for
 from cpf_guidance.core.trigger import lower_bound
 
 __all__ = [
@@ -435,11 +436,25 @@ def build_agent_params(mission: Mission, aid: int) -> AgentParams:
     if all(b.gamma0_m is not None for b in mission.aircraft):
         priors = tuple((b.id, b.gamma0_m - b.along_m) for b in mission.aircraft
                        if b.id in coord.neighbours)
+    limits = airframe_limits(mission, aid)
     return AgentParams(
         agent_id=aid, path=aircraft_path(mission, aid), altitude_m=a.altitude_m,
-        gains=gains, limits=airframe_limits(mission, aid), coordination=coord,
+        gains=gains, limits=limits, coordination=coord,
         gamma0_m=a.gamma0_m, priors=priors, use_wind=g.use_wind,
+        roster=mission.ids, guard=guard_limits(mission),
     )
+
+
+def guard_limits(mission: Mission) -> GuardLimits:
+    """What a genuine coordination message of this mission can say (issue 5's validation)."""
+    starts = [math.hypot(a.start.north_m, a.start.east_m) for a in mission.aircraft]
+    gammas = [abs(a.gamma0_m) for a in mission.aircraft if a.gamma0_m is not None]
+    c = mission.coordination
+    fastest = max(airframe_limits(mission, a.id).airspeed_max_mps for a in mission.aircraft)
+    return limits_for(mission.ids, mission.speed.vd_mps,
+                      c.vr_max_mps if c.vr_max_mps is not None else math.inf, c.gain_per_s,
+                      fastest,
+                      mission.session.duration_s, max(starts + gammas))
 
 
 # --------------------------------------------------------------------------- loading

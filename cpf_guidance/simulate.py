@@ -149,8 +149,8 @@ def collect_totals(log: TeamLog, aid: int, agent: Agent) -> None:
     tot.events, tot.refreshes = c.events, c.refreshes
     tot.messages_sent, tot.messages_received = c.messages_sent, c.messages_received
     tot.exchanges = c.exchanges
-    tot.messages_rejected = sum(c.ignored.values())
-    tot.rejected_by_reason = dict(c.ignored)
+    tot.rejected_by_reason = agent.rejected
+    tot.messages_rejected = sum(tot.rejected_by_reason.values())
     tot.roll_saturated_s = agent.roll_saturated_s
     tot.airspeed_saturated_s = agent.airspeed_saturated_s
     tot.vr_saturated_s = c.vr_saturated_s

@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass
 
 from cpf_guidance.core.coordination import CoordinationParams, Coordinator
+from cpf_guidance.core.guard import GuardLimits, MessageGuard
 from cpf_guidance.core.following import (
     Feedforward, FollowingGains, airspeed_for_groundspeed, following_law, path_error,
     roll_from_turn_rate,
@@ -60,6 +61,8 @@ class AgentParams:
     priors: tuple[tuple[int, float], ...] = ()
     use_wind: bool = True
     nearest_window_m: float = 500.0
+    roster: tuple[int, ...] = ()  # every aircraft id of the mission (empty: no guard)
+    guard: GuardLimits | None = None  # bounds on what a neighbour's message may say
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,6 +98,29 @@ class Agent:
         self.airspeed_saturated_s = 0.0
         self._t_prev: float | None = None
         self._last_sat = (False, False)
+        self.guard = None
+        if params.guard is not None:
+            self.guard = MessageGuard(params.agent_id, frozenset(params.roster),
+                                      frozenset(params.coordination.neighbours), params.guard)
+
+    def _screen(self, t_s: float, inbox: list[CoordMessage]) -> list[CoordMessage]:
+        """Only what passes the guard reaches the coordinator (rejections are counted)."""
+        return self.guard.filter(inbox, t_s) if self.guard is not None and inbox else inbox
+
+    def absorb(self, t_s: float, inbox: list[CoordMessage]) -> list[Outbound]:
+        """Take neighbours' news while not flying the aircraft (out of GUIDED): knowledge stays
+        current, nothing is commanded."""
+        if not self.coord.started:
+            return []
+        return self.coord.step(t_s, self._screen(t_s, inbox))
+
+    @property
+    def rejected(self) -> dict[str, int]:
+        """Messages refused, by reason: by the guard and by the coordinator."""
+        out = dict(self.guard.rejected) if self.guard is not None else {}
+        for k, v in self.coord.counters.ignored.items():
+            out[k] = out.get(k, 0) + v
+        return out
 
     @property
     def id(self) -> int:
@@ -103,6 +129,7 @@ class Agent:
     def step(self, t_s: float, est: VehicleEstimate,
              inbox: list[CoordMessage]) -> tuple[AutopilotCommand, list[Outbound]]:
         p = self.p
+        inbox = self._screen(t_s, inbox)
         events_before = self.coord.counters.events
         if not self.coord.started:
             g0 = p.gamma0_m

@@ -171,7 +171,7 @@ class CompanionCore:
             elif self.state is EngageState.WAITING_TELEMETRY:
                 self.state = EngageState.WAITING_GUIDED
             if self.agent.coord.started:
-                out += self.agent.coord.step(t_s, inbox)
+                out += self.agent.absorb(t_s, inbox)
             elif inbox:
                 self.counters.dropped_before_engage += len(inbox)
             return CompanionStep(t_us, (), tuple(out), None, self.state)
