@@ -84,6 +84,11 @@ class InMemoryBus:
                 self._order += 1
                 heapq.heappush(self._queue, _Pending(due, self._order, ob.dest, ob.message))
 
+    def drop(self, outbound: list[Outbound]) -> None:
+        """Messages lost at the sender (a silenced aircraft): counted as sent and lost."""
+        self.sent += len(outbound)
+        self.lost += len(outbound)
+
     def deliver(self, t_us: int) -> dict[int, list[CoordMessage]]:
         """Every message due at or before ``t_us``, by destination, sorted (stamp, sender)."""
         out: dict[int, list[CoordMessage]] = {}

@@ -268,14 +268,44 @@ class Environment(_Strict):
     noise: Noise = Noise()
 
 
-class Network(_Strict):
-    """Coordination link faults for every link (issue 5 adds per-link overrides)."""
+class LinkFaultSpec(_Strict):
+    """Faults of coordination datagrams (seeded from the mission)."""
 
     loss: Fraction = 0.0
     delay_s: NonNegFloat = 0.0
     jitter_s: NonNegFloat = 0.0
     duplicate: Fraction = 0.0
     reorder: Fraction = 0.0
+
+
+class DirectedLink(LinkFaultSpec):
+    """Faults of the datagrams from one aircraft to another (``from`` → ``to``)."""
+
+    from_id: Annotated[int, Field(ge=1, le=255, alias="from")]
+    to_id: Annotated[int, Field(ge=1, le=255, alias="to")]
+    both_ways: bool = False
+
+
+class Network(LinkFaultSpec):
+    """Coordination link faults for every link, with per-link overrides in ``links``."""
+
+    links: list[DirectedLink] = []
+
+
+class FaultEvent(_Strict):
+    """One event of the mission's fault timeline.
+
+    kind: ``kill_companion`` (the companion of ``aircraft`` dies at t_s), ``autopilot_link_cut``
+    (its autopilot link carries nothing for ``duration_s``), ``leave_guided`` (a pilot takes
+    the aircraft out of GUIDED for ``duration_s``, into ``mode``), ``silence`` (its coordination
+    messages are lost for ``duration_s``).
+    """
+
+    t_s: NonNegFloat
+    kind: Literal["kill_companion", "autopilot_link_cut", "leave_guided", "silence"]
+    aircraft: Annotated[int, Field(ge=1, le=255)]
+    duration_s: Union[PositiveFloat, None] = None
+    mode: Literal["FBWA", "MANUAL", "STABILIZE", "LOITER", "RTL", "CIRCLE"] = "FBWA"
 
 
 class Session(_Strict):
@@ -301,6 +331,7 @@ class Mission(_Strict):
     model: Model = Model()
     environment: Environment = Environment()
     network: Network = Network()
+    faults: list[FaultEvent] = []
     session: Session = Session()
     evaluation: Evaluation = Evaluation()
 
@@ -321,7 +352,7 @@ class Mission(_Strict):
         return int(round(1_000_000 / self.guidance.rate_hz))
 
     def with_overrides(self, **sections: Any) -> "Mission":
-        data = self.model_dump(mode="python")
+        data = self.model_dump(mode="python", by_alias=True)
         data.update(sections)
         return parse_mission(data)
 
@@ -613,6 +644,20 @@ def _semantic_problems(m: Mission) -> list[Problem]:
                                f"must be a whole multiple of guidance.rate_hz "
                                f"({m.model.jsbsim.rate_hz:g} / {m.guidance.rate_hz:g} = "
                                f"{ratio:.4g})"))
+    ids_set = set(ids)
+    for k, link in enumerate(m.network.links):
+        for name, v in (("from", link.from_id), ("to", link.to_id)):
+            if v not in ids_set:
+                out.append(Problem(f"network.links[{k}].{name}", f"no aircraft with id {v}"))
+        if link.from_id == link.to_id:
+            out.append(Problem(f"network.links[{k}]", "a link joins two different aircraft"))
+    for k, f in enumerate(m.faults):
+        if f.aircraft not in ids_set:
+            out.append(Problem(f"faults[{k}].aircraft", f"no aircraft with id {f.aircraft}"))
+        if f.kind != "kill_companion" and f.duration_s is None:
+            out.append(Problem(f"faults[{k}].duration_s", f"a {f.kind} needs a duration"))
+        if f.t_s >= m.session.duration_s:
+            out.append(Problem(f"faults[{k}].t_s", "the fault would come after the end"))
     c = m.coordination
     if c.silence_timeout_s is not None and c.mode != "periodic":
         if c.refresh_s is None or c.refresh_s >= c.silence_timeout_s:

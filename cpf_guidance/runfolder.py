@@ -134,11 +134,18 @@ def summarize(log: TeamLog, *, model: str, transport: str, wall_s: float,
     duration = n_frames / m.guidance.rate_hz  # simulated time covered by the frames
     # formation spread of θ at each frame
     thetas = np.array([log.column(i, "theta_m")[:n_frames] for i in ids])
-    if n_frames and len(ids) > 1 and np.all(np.isfinite(thetas[:, -1])):
-        spread = thetas.max(axis=0) - thetas.min(axis=0)
+    # the spread of the aircraft still coordinating (a killed companion logs no θ)
+    alive = np.isfinite(thetas) if n_frames else np.zeros((len(ids), 0), bool)
+    if n_frames and len(ids) > 1 and alive[:, -1].sum() >= 2:
+        with np.errstate(invalid="ignore"):
+            spread = np.where(alive.sum(axis=0) >= 2, np.nanmax(thetas, axis=0)
+                              - np.nanmin(thetas, axis=0), np.nan)
+        spread = np.where(np.isnan(spread), np.inf, spread)
         final_spread = float(spread[-1])
         settle = _settle_time(t, spread, m.evaluation.settle_band_m)
-        mean_speed = float(np.mean(np.gradient(thetas.mean(axis=0), t)[-max(2, n_frames // 20):]))
+        live = alive[:, -1]
+        mean_speed = float(np.mean(np.gradient(thetas[live].mean(axis=0), t)
+                                   [-max(2, n_frames // 20):]))
     else:
         final_spread, settle, mean_speed = 0.0 if len(ids) == 1 else math.nan, None, math.nan
     aircraft = []
@@ -230,7 +237,7 @@ def write_run_folder(out: Path, log: TeamLog, summary: dict[str, Any],
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "mission.yaml").write_text(
-        yaml.safe_dump(log.mission.model_dump(mode="json"), sort_keys=False))
+        yaml.safe_dump(log.mission.model_dump(mode="json", by_alias=True), sort_keys=False))
     cols = [*COLUMNS, *log.extra_columns]
     with open(out / "timeseries.csv", "w", newline="") as fh:
         w = csv.writer(fh)

@@ -18,7 +18,8 @@ from cpf_guidance.bus import InMemoryBus, LinkFaults
 from cpf_guidance.core.agent import Agent
 from cpf_guidance.core.types import AutopilotCommand, VehicleEstimate, seconds
 from cpf_guidance.estimation import Estimator, noise_from_mission
-from cpf_guidance.mission import Mission, build_agent_params
+from cpf_guidance.faults import FaultTimeline
+from cpf_guidance.mission import Mission, MissionError, Problem, build_agent_params
 from cpf_guidance.models.unicycle import UnicycleParams, UnicycleState
 from cpf_guidance.models.vehicle import UnicycleVehicle
 from cpf_guidance.runfolder import RunOutcome, TeamLog, summarize, write_run_folder
@@ -108,10 +109,11 @@ def run_inprocess(mission: Mission, model: str | None = None, out: Path | None =
             write_run_folder(Path(out), log, summary, plots=False)
         return summary, log
     agents = {aid: Agent(build_agent_params(mission, aid)) for aid in sorted(vehicles)}
-    net = mission.network
-    bus = InMemoryBus(mission.frame_us,
-                      LinkFaults(net.loss, net.delay_s, net.jitter_s, net.duplicate, net.reorder),
-                      rng=rng(mission.seed, 0, "network"))
+    bus = bus_for(mission)
+    timeline = FaultTimeline(mission)
+    if road is Road.DIRECT and timeline.needs_autopilot:
+        raise MissionError([Problem("faults", "link cuts and mode changes need an autopilot: "
+                                    "fly this mission on the autopilot road")])
     frame_us = mission.frame_us
     n_frames = int(round(mission.session.duration_s * 1_000_000 / frame_us))
     bar = None
@@ -121,7 +123,7 @@ def run_inprocess(mission: Mission, model: str | None = None, out: Path | None =
                    mininterval=0.5, leave=False)
     runner = _direct_frames if road is Road.DIRECT else _autopilot_frames
     outcome, reason = RunOutcome.COMPLETED, ""
-    for k, failed in runner(mission, vehicles, agents, bus, log, n_frames):
+    for k, failed in runner(mission, vehicles, agents, bus, log, n_frames, timeline):
         if bar is not None and k % 50 == 0:
             bar.update(50 if k else 1)
         if failed is not None:
@@ -140,6 +142,20 @@ def run_inprocess(mission: Mission, model: str | None = None, out: Path | None =
     if out is not None:
         write_run_folder(Path(out), log, summary, plots=plots)
     return summary, log
+
+
+def bus_for(mission: Mission) -> InMemoryBus:
+    """The in-memory coordination network with the mission's faults, all and per link."""
+    def faults(spec) -> LinkFaults:
+        return LinkFaults(spec.loss, spec.delay_s, spec.jitter_s, spec.duplicate, spec.reorder)
+
+    per_link: dict[tuple[int, int], LinkFaults] = {}
+    for link in mission.network.links:
+        per_link[(link.from_id, link.to_id)] = faults(link)
+        if link.both_ways:
+            per_link[(link.to_id, link.from_id)] = faults(link)
+    return InMemoryBus(mission.frame_us, faults(mission.network), per_link,
+                       rng=rng(mission.seed, 0, "network"))
 
 
 def collect_totals(log: TeamLog, aid: int, agent: Agent) -> None:
@@ -168,7 +184,7 @@ def _advance_all(vehicles, frame_us):
     return failed
 
 
-def _direct_frames(mission, vehicles, agents, bus, log, n_frames):
+def _direct_frames(mission, vehicles, agents, bus, log, n_frames, timeline):
     frame_us = mission.frame_us
     for k in range(n_frames):
         t_us = k * frame_us
@@ -176,14 +192,28 @@ def _direct_frames(mission, vehicles, agents, bus, log, n_frames):
         inbox = bus.deliver(t_us)
         for aid, agent in agents.items():
             veh = vehicles[aid]
+            if timeline.killed(aid, t_us):  # the vehicle holds its last command
+                log.add(aid, t_s, veh.truth(), None)
+                continue
             cmd, outgoing = agent.step(t_s, veh.estimate(), inbox.get(aid, []))
-            bus.send(t_us, aid, outgoing)
+            _send(bus, timeline, t_us, aid, outgoing)
             veh.apply(cmd)
             log.add(aid, t_s, veh.truth(), agent.status, cmd.altitude_m)
         yield k, _advance_all(vehicles, frame_us)
 
 
-def _autopilot_frames(mission, vehicles, agents, bus, log, n_frames):
+def _send(bus, timeline, t_us, aid, outgoing) -> None:
+    if timeline.silenced(aid, t_us):
+        bus.drop(outgoing)
+    else:
+        bus.send(t_us, aid, outgoing)
+
+
+AUTOPILOT_TIMEOUT_US = 1_000_000  # a companion declares its autopilot lost after 1 s of silence
+
+
+def _autopilot_frames(mission, vehicles, agents, bus, log, n_frames, timeline):
+    from cpf_guidance.link.arduplane import PlaneMode
     from cpf_guidance.link.codec import LinkCodec
     from cpf_guidance.link.companion_core import (
         ONBOARD_COMPONENT_ID, CompanionConfig, CompanionCore,
@@ -198,30 +228,66 @@ def _autopilot_frames(mission, vehicles, agents, bus, log, n_frames):
     # from already-quantized fields and pass as objects, which is exact
     up = {aid: LinkCodec(aid, ONBOARD_COMPONENT_ID) for aid in agents}
     down = {aid: LinkCodec(aid, 1) for aid in agents}
+    pending: dict[int, list] = {aid: [] for aid in agents}  # news a silent companion missed
+    heard_us = {aid: 0 for aid in agents}
 
-    def to_standin(aid, t_us, msgs):
+    def to_standin(aid, t_us, msgs, deliver_replies=True):
         decoded = [m for b in (up[aid].encode(x) for x in msgs)
                    for m in down[aid].decode_datagram(b).messages]
         for reply in standins[aid].command(t_us, decoded):
-            cores[aid].on_autopilot(reply)
+            if deliver_replies:
+                cores[aid].on_autopilot(reply)
 
     for aid in agents:
         to_standin(aid, 0, cores[aid].startup_messages())
+    try:
+        yield from _autopilot_loop(mission, vehicles, bus, log, n_frames, timeline, standins,
+                                   cores, pending, heard_us, to_standin)
+    finally:
+        for aid, core in cores.items():
+            log.totals[aid].extra.update(
+                autopilot_lost_s=[seconds(t) for t in core.counters.autopilot_lost],
+                autopilot_back_s=[seconds(t) for t in core.counters.autopilot_back],
+                speed_commands=core.counters.speed_commands,
+                final_state=core.state.value)
+
+
+def _autopilot_loop(mission, vehicles, bus, log, n_frames, timeline, standins, cores, pending,
+                    heard_us, to_standin):
+    from cpf_guidance.link.arduplane import PlaneMode
+
+    agents = cores
     frame_us = mission.frame_us
     for k in range(n_frames):
         t_us = k * frame_us
         t_s = seconds(t_us)
         inbox = bus.deliver(t_us)
+        for change in timeline.modes_at(t_us):
+            standins[change.aircraft].set_mode(PlaneMode[change.mode], t_us)
         for aid in agents:
-            core = cores[aid]
-            for m in standins[aid].telemetry(t_us):
-                core.on_autopilot(m)
-            step = core.poll(inbox.get(aid, []))
-            if step is None:
-                raise RuntimeError(f"aircraft {aid}: no telemetry for the frame at {t_s} s")
-            bus.send(t_us, aid, list(step.to_neighbours))
-            to_standin(aid, t_us, step.to_autopilot)
-            cmd = standins[aid].last_command
-            log.add(aid, t_s, vehicles[aid].truth(), step.status,
+            core, standin = cores[aid], standins[aid]
+            telemetry = standin.telemetry(t_us)
+            news = pending[aid] + inbox.get(aid, [])
+            alive = not timeline.killed(aid, t_us)
+            linked = not timeline.link_cut(aid, t_us)
+            step = None
+            if alive and linked:
+                for m in telemetry:
+                    core.on_autopilot(m)
+                heard_us[aid] = t_us
+                step = core.poll(news)
+                if step is None:
+                    raise RuntimeError(f"aircraft {aid}: no telemetry for the frame at {t_s} s")
+                pending[aid] = []
+                _send(bus, timeline, t_us, aid, list(step.to_neighbours))
+                to_standin(aid, t_us, step.to_autopilot)
+            else:
+                if alive and t_us - heard_us[aid] >= AUTOPILOT_TIMEOUT_US:
+                    lost = core.autopilot_lost(t_us)
+                    _send(bus, timeline, t_us, aid, list(lost.to_neighbours))
+                pending[aid] = news if alive else []
+                to_standin(aid, t_us, [], deliver_replies=False)
+            cmd = standin.last_command
+            log.add(aid, t_s, vehicles[aid].truth(), step.status if step else None,
                     cmd.altitude_m if cmd is not None else float("nan"))
         yield k, _advance_all(vehicles, frame_us)

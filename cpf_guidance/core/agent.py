@@ -156,15 +156,21 @@ class Agent:
         v_f, omega = following_law(e1, e2, psi, dpd, v_ff, g)
 
         lim = p.limits
-        roll = roll_from_turn_rate(v_f, omega)
-        roll_c = max(-lim.bank_limit_rad, min(lim.bank_limit_rad, roll))
+        w_along = 0.0
         if p.use_wind:
             air = airspeed_for_groundspeed(v_f, psi, est.wind_n_mps, est.wind_e_mps)
             if v_f < 0.0:
                 air = 0.0  # asks to go backwards: as slow as allowed
+            w_along = est.wind_n_mps * math.cos(psi) + est.wind_e_mps * math.sin(psi)
         else:
             air = v_f
         air_c = max(lim.airspeed_min_mps, min(lim.airspeed_max_mps, air))
+        # bank for the turn rate at the speed that will be flown: v_f itself inside the
+        # envelope (φ = atan2(v_f ω, g)), else the ground speed of the clipped airspeed (a
+        # negative v_f would otherwise flip the sign of the bank)
+        v_turn = v_f if air_c == air else max(air_c + w_along, 0.5 * air_c)
+        roll = roll_from_turn_rate(v_turn, omega)
+        roll_c = max(-lim.bank_limit_rad, min(lim.bank_limit_rad, roll))
         sat = (roll_c != roll, air_c != air)
         self._last_sat = sat
 

@@ -214,6 +214,8 @@ class Coordinator:
         """Announce that this aircraft stops coordinating (out of GUIDED, autopilot lost)."""
         if self._engaged and self.started:
             self._engaged = False
+            self._pending_query = None
+            self.seq += 1  # every announcement has its own sequence number
             self._broadcast(t_s, MessageKind.LEAVING)
         return self._flush()
 
@@ -222,6 +224,8 @@ class Coordinator:
         if not self._engaged:
             self._engaged = True
             self._advance_clock(t_s)
+            for v in self.views.values():  # we were not listening: nobody was silent to us
+                v.heard_s = max(v.heard_s, t_s)
             self._event(t_s, MessageKind.EVENT | MessageKind.REJOIN)
         return self._flush()
 
@@ -415,7 +419,8 @@ class Coordinator:
             self._schedule_dirty = True
 
     def _check_silence(self, t_s: float) -> None:
-        if not math.isfinite(self.p.silence_timeout_s):
+        # away from coordination, neighbours rightly stop talking to us
+        if not math.isfinite(self.p.silence_timeout_s) or not self._engaged:
             return
         for j, v in self.views.items():
             if v.active and t_s - v.heard_s > self.p.silence_timeout_s + TIME_TOL_S:

@@ -48,6 +48,7 @@ class EngageState(enum.Enum):
     WAITING_GUIDED = "waiting_guided"
     ENGAGED = "engaged"
     DISENGAGED = "disengaged"  # was engaged, the autopilot left GUIDED
+    AUTOPILOT_LOST = "autopilot_lost"  # nothing heard from the autopilot for too long
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,6 +88,8 @@ class CompanionCounters:
     acks: Counter = field(default_factory=Counter)  # (command, result) → count
     dropped_before_engage: int = 0
     mode_changes: list[tuple[int, int]] = field(default_factory=list)  # (t_us, custom_mode)
+    autopilot_lost: list[int] = field(default_factory=list)  # t_us of each loss
+    autopilot_back: list[int] = field(default_factory=list)  # t_us of each recovery
 
 
 class CompanionCore:
@@ -144,6 +147,19 @@ class CompanionCore:
         elif isinstance(part, LocalPositionNed):
             self._lpn = part
 
+    def autopilot_lost(self, t_us: int) -> CompanionStep:
+        """The transport has heard nothing from the autopilot for too long (its own clock
+        decides): stop commanding, say so (state AUTOPILOT_LOST, and LEAVING to the
+        neighbours), and resume when telemetry comes back."""
+        out: list[Outbound] = []
+        if self.state is not EngageState.AUTOPILOT_LOST:
+            self.counters.autopilot_lost.append(t_us)
+            if self.state is EngageState.ENGAGED:
+                out = self.agent.disengage(t_us / 1_000_000)
+            self.state = EngageState.AUTOPILOT_LOST
+            self._sent_airspeed = self._sent_altitude = None
+        return CompanionStep(t_us, (), tuple(out), None, self.state)
+
     @property
     def step_due(self) -> bool:
         return (self._gpi is not None and self._att is not None and self._hud is not None
@@ -163,6 +179,10 @@ class CompanionCore:
         guided = self._mode == GUIDED_MODE
         to_ap: list[cpfmav.MAVLink_message] = []
         out: list[Outbound] = []
+        if self.state is EngageState.AUTOPILOT_LOST:
+            self.counters.autopilot_back.append(t_us)
+            self.state = EngageState.DISENGAGED if self._ever_engaged else \
+                EngageState.WAITING_GUIDED
         if not guided:
             if self.state is EngageState.ENGAGED:
                 out = self.agent.disengage(t_s)
@@ -178,6 +198,7 @@ class CompanionCore:
         if self.state is EngageState.DISENGAGED:
             out = self.agent.reengage(t_s)
         self.state = EngageState.ENGAGED
+        self._ever_engaged = True
         est = estimate_from_telemetry(
             self._gpi, self._att, self._hud, self._wind, self._lpn,
             origin_lat_deg=self.cfg.origin_lat_deg, origin_lon_deg=self.cfg.origin_lon_deg,

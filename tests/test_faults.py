@@ -1,0 +1,85 @@
+"""The mission's fault timeline, flown in process on the autopilot road (unicycle stand-ins).
+
+Circle mission (chain 1–2–3), refresh 2 s, silence timeout 5 s, 80 s; faults at 40 s.
+"""
+
+import pytest
+
+from cpf_guidance.mission import MissionError, load_mission
+from cpf_guidance.simulate import run_inprocess
+
+BASE = ["coordination.mu_m=0.01", "coordination.refresh_s=2",
+        "coordination.silence_timeout_s=5", "session.duration_s=80"]
+
+
+def fly(fault=None):
+    sets = BASE + ([f"faults=[{fault}]"] if fault else [])
+    s, log = run_inprocess(load_mission("mission_configs/circle_team.yaml", sets),
+                           plots=False, road="autopilot")
+    assert s["outcome"] == "completed"
+    return s, {a["id"]: a for a in s["aircraft"]}, log
+
+
+def whys(a):
+    return [(d["neighbour"], d["why"]) for d in a["dropped"]]
+
+
+def test_a_killed_companion_is_dropped_and_the_rest_keep_formation():
+    s, ac, log = fly("{t_s: 40, kind: kill_companion, aircraft: 3}")
+    assert whys(ac[2]) == [(3, "silent")]
+    t_drop = ac[2]["dropped"][0]["t_s"]
+    # last heard within one refresh (2 s) before 40 s, then the 5 s timeout
+    assert 40.0 - 2.0 + 5.0 <= t_drop <= 40.0 + 5.0 + 0.05
+    assert s["formation"]["final_spread_m"] < 0.5  # 1 and 2 still agree
+    assert ac[1]["cross_track_rms_m"] < 1.0 and ac[2]["cross_track_rms_m"] < 1.0
+
+
+def test_an_autopilot_link_cut_stops_commands_then_resumes():
+    s, ac, log = fly("{t_s: 40, kind: autopilot_link_cut, aircraft: 1, duration_s: 5}")
+    # last telemetry at 39.98 s, declared lost 1 s later
+    assert ac[1]["autopilot_lost_s"] == [pytest.approx(40.98)]
+    assert ac[1]["autopilot_back_s"] == [pytest.approx(45.0)]
+    assert whys(ac[2]) == [(1, "left"), (1, "readmitted")]
+    assert whys(ac[1]) == []  # it did not drop its neighbour while away
+    assert s["formation"]["final_spread_m"] < 0.5
+
+
+def test_leaving_guided_is_announced_and_the_neighbours_wait():
+    s, ac, log = fly("{t_s: 40, kind: leave_guided, aircraft: 2, duration_s: 10, mode: FBWA}")
+    for n in (1, 3):
+        assert whys(ac[n]) == [(2, "left"), (2, "readmitted")]
+        left, back = (d["t_s"] for d in ac[n]["dropped"])
+        assert left == pytest.approx(40.02) and back == pytest.approx(50.02)
+    # commands stopped while out of GUIDED: no status logged, then back on the path
+    import numpy as np
+    t = log.column(2, "t_s")
+    gamma = log.column(2, "gamma_m")
+    assert np.all(np.isnan(gamma[(t > 40.01) & (t < 49.99)]))
+    assert np.abs(log.column(2, "cross_track_m")[-100:]).max() < 1.0
+    assert s["formation"]["final_spread_m"] < 0.5
+
+
+def test_a_silent_neighbour_is_dropped_and_readmitted():
+    s, ac, _ = fly("{t_s: 40, kind: silence, aircraft: 2, duration_s: 10}")
+    assert whys(ac[1]) == [(2, "silent"), (2, "readmitted")]
+    assert s["network"]["lost"] > 0
+
+
+def test_faults_are_validated():
+    with pytest.raises(MissionError) as exc:
+        load_mission("mission_configs/circle_team.yaml",
+                     ["faults=[{t_s: 500, kind: silence, aircraft: 7}]"])
+    fields = {p.field for p in exc.value.problems}
+    assert {"faults[0].aircraft", "faults[0].duration_s", "faults[0].t_s"} <= fields
+    m = load_mission("mission_configs/circle_team.yaml",
+                     ["faults=[{t_s: 5, kind: leave_guided, aircraft: 1, duration_s: 2}]"])
+    with pytest.raises(MissionError, match="autopilot road"):
+        run_inprocess(m, plots=False, road="direct")
+
+
+def test_per_link_faults():
+    sets = BASE + ["network.links=[{from: 1, to: 2, loss: 1.0}]", "session.duration_s=20"]
+    s, _ = run_inprocess(load_mission("mission_configs/circle_team.yaml", sets), plots=False)
+    a = {x["id"]: x for x in s["aircraft"]}
+    assert a[2]["messages_received"] == a[3]["messages_sent"]  # nothing from 1 reached 2
+    assert s["network"]["lost"] == a[1]["messages_sent"]
