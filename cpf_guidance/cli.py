@@ -5,6 +5,8 @@
          [--model unicycle|jsbsim] [--coordination periodic|event|self]
          [--duration S] [--seed N] [--set KEY=VALUE ...]
     cpf report DIR                               (re)draw the plots of a run folder
+    cpf campaign CAMPAIGN.yaml --out DIR         a sweep / Monte Carlo on Dask (resumable)
+         [--scheduler ADDRESS] [--workers N]
 
 Exit codes: 0 success; 1 the run ended early (crash, stall, a child died, interrupted: the
 summary names the reason); 2 bad input (mission file, arguments).
@@ -128,6 +130,9 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("report", help="(re)draw the plots of a run folder")
     r.add_argument("folder")
     r.set_defaults(func=cmd_report)
+
+    from cpf_guidance.campaign.cli import register as register_campaign
+    register_campaign(sub)
     return p
 
 
