@@ -37,14 +37,28 @@ class NoiseSpec:
                     or self.airspeed_mps or self.bias_n_m or self.bias_e_m or self.delay_s)
 
 
+class DelayLine:
+    """A pure delay of whole guidance frames: each call takes this frame's value and returns
+    the one ``frames`` calls ago (the oldest held while the line fills)."""
+
+    def __init__(self, delay_s: float, frame_s: float) -> None:
+        self.frames = int(round(delay_s / frame_s)) if frame_s > 0 else 0
+        self._buf: collections.deque = collections.deque()
+
+    def __call__(self, value):
+        self._buf.append(value)
+        if len(self._buf) > self.frames + 1:
+            self._buf.popleft()
+        return self._buf[0]
+
+
 class Estimator:
     """Truth → estimate, one call per guidance frame."""
 
     def __init__(self, spec: NoiseSpec, rng: np.random.Generator, frame_s: float) -> None:
         self.spec = spec
         self.rng = rng
-        self.lag_frames = int(round(spec.delay_s / frame_s)) if frame_s > 0 else 0
-        self._buf: collections.deque[VehicleEstimate] = collections.deque()
+        self._delay = DelayLine(spec.delay_s, frame_s)
 
     def __call__(self, truth: VehicleEstimate) -> VehicleEstimate:
         s = self.spec
@@ -60,14 +74,8 @@ class Estimator:
             roll_rad=truth.roll_rad + s.attitude_rad * n[4],
             airspeed_mps=max(truth.airspeed_mps + s.airspeed_mps * n[5], 0.0),
         )
-        if not self.lag_frames:
-            return est
-        self._buf.append(est)
-        if len(self._buf) > self.lag_frames + 1:
-            self._buf.popleft()
-        old = self._buf[0]
         # a delayed solution keeps the current time stamp (the guidance cannot tell)
-        return replace(old, t_s=truth.t_s)
+        return replace(self._delay(est), t_s=truth.t_s) if self._delay.frames else est
 
 
 class TelemetryEstimator:
@@ -81,8 +89,7 @@ class TelemetryEstimator:
         self.spec = spec
         self.rng = rng
         self.origin = (origin_lat_deg, origin_lon_deg, origin_alt_m)
-        self.lag_frames = int(round(spec.delay_s / frame_s)) if frame_s > 0 else 0
-        self._buf: collections.deque = collections.deque()
+        self._delay = DelayLine(spec.delay_s, frame_s)
 
     def __call__(self, truth):
         from cpf_guidance.link.telemetry import local_ne_to_geodetic
@@ -102,12 +109,7 @@ class TelemetryEstimator:
             roll_rad=truth.roll_rad + s.attitude_rad * n[4],
             airspeed_mps=max(truth.airspeed_mps + s.airspeed_mps * n[5], 0.0),
         )
-        if not self.lag_frames:
-            return est
-        self._buf.append(est)
-        if len(self._buf) > self.lag_frames + 1:
-            self._buf.popleft()
-        return replace(self._buf[0], t_us=truth.t_us)
+        return replace(self._delay(est), t_us=truth.t_us) if self._delay.frames else est
 
 
 def noise_from_mission(noise) -> NoiseSpec:

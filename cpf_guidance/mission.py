@@ -60,14 +60,38 @@ class Problem:
         return f"{self.field}: {self.reason}"
 
 
-class MissionError(ValueError):
-    """A mission that cannot fly; ``problems`` lists every (field, reason) found."""
+class ConfigError(ValueError):
+    """A configuration file that cannot be used; ``problems`` lists every (field, reason)."""
 
     def __init__(self, problems: list[Problem], source: str = "mission") -> None:
         self.problems = problems
         self.source = source
         lines = "\n".join(f"  - {p}" for p in problems)
         super().__init__(f"{source}: {len(problems)} problem(s)\n{lines}")
+
+
+class MissionError(ConfigError):
+    """A mission that cannot fly."""
+
+
+def read_yaml_mapping(path: str | FsPath, error: type[ConfigError] = ConfigError) -> Any:
+    """The YAML data of a file; unreadable, empty or malformed files raise ``error`` with the
+    line and column of a syntax error."""
+    p = FsPath(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise error([Problem("(file)", f"cannot read {p}: {exc.strerror}")], str(p)) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "(file)"
+        raise error([Problem(where, f"not valid YAML: {getattr(exc, 'problem', exc)}")],
+                    str(p)) from None
+    if data is None:
+        raise error([Problem("(file)", "the file is empty")], str(p))
+    return data
 
 
 # --------------------------------------------------------------------------- schema
@@ -706,21 +730,7 @@ def apply_overrides(data: dict, assignments: list[str]) -> dict:
 
 
 def read_mission_data(path: str | FsPath) -> dict:
-    p = FsPath(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise MissionError([Problem("(file)", f"cannot read {p}: {exc.strerror}")], str(p))
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "(file)"
-        raise MissionError([Problem(where, f"not valid YAML: {getattr(exc, 'problem', exc)}")],
-                           str(p)) from None
-    if data is None:
-        raise MissionError([Problem("(file)", "the file is empty")], str(p))
-    return data
+    return read_yaml_mapping(path, MissionError)
 
 
 def load_mission(path: str | FsPath, overrides: list[str] | None = None) -> Mission:

@@ -20,10 +20,9 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import numpy as np
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from cpf_guidance.mission import Problem, _suggest
+from cpf_guidance.mission import ConfigError, Problem, _suggest, read_yaml_mapping
 
 __all__ = ["CampaignSpec", "CampaignFile", "CampaignError", "Draw", "RandomDraws",
            "Repetitions", "TeamSpec", "Outputs", "load_campaign", "parse_campaign",
@@ -36,14 +35,11 @@ PATH_RE = re.compile(r"^[A-Za-z_]\w*(\[\d+\])*(\.[A-Za-z_]\w*(\[\d+\])*)*$")
 _FLOAT_RE = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)$")
 
 
-class CampaignError(ValueError):
+class CampaignError(ConfigError):
     """A campaign that cannot run; ``problems`` lists every (field, reason) found."""
 
     def __init__(self, problems: list[Problem], source: str = "campaign") -> None:
-        self.problems = problems
-        self.source = source
-        lines = "\n".join(f"  - {p}" for p in problems)
-        super().__init__(f"{source}: {len(problems)} problem(s)\n{lines}")
+        super().__init__(problems, source)
 
 
 def _number(v: Any) -> Any:
@@ -387,19 +383,7 @@ def parse_campaign(data: Any, source: str = "campaign") -> CampaignSpec:
 def load_campaign(path: str | Path) -> CampaignFile:
     """Read and validate a campaign file (the runs are checked by ``plan_campaign``)."""
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise CampaignError([Problem("(file)", f"cannot read {p}: {exc.strerror}")], str(p))
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "(file)"
-        raise CampaignError([Problem(where, f"not valid YAML: {getattr(exc, 'problem', exc)}")],
-                            str(p)) from None
-    if data is None:
-        raise CampaignError([Problem("(file)", "the file is empty")], str(p))
+    data = read_yaml_mapping(p, CampaignError)
     spec = parse_campaign(data, str(p))
     cf = CampaignFile(spec, p.resolve())
     if not cf.mission_path.is_file():
