@@ -743,4 +743,5 @@ def load_mission(path: str | FsPath, overrides: list[str] | None = None) -> Miss
 
 def default_mission_path() -> FsPath:
     """``mission_configs/default.yaml``, shipped with the package."""
-    return FsPath(__file__).resolve().parents[1] / "mission_configs" / "default.yaml"
+    from cpf_guidance.resources import mission_configs_root
+    return mission_configs_root() / "default.yaml"
