@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import copy
 import difflib
+import itertools
 import math
 import re
 from dataclasses import dataclass
@@ -47,6 +48,7 @@ __all__ = [
     "mission_graph",
     "default_mission_path",
     "airframe_limits",
+    "airframe_spec",
 ]
 
 
@@ -227,9 +229,16 @@ class LimitsSpec(_Strict):
     airspeed_max_mps: Union[PositiveFloat, None] = None
 
 
+AirframeOverrides = dict[str, Union[FiniteFloat, dict[str, FiniteFloat]]]
+
+
 class AircraftSpec(_Strict):
     id: Annotated[int, Field(ge=1, le=255)]  # the MAVLink system id
     airframe: str = "unicycle"
+    # limits, envelope or inner-loop gains of this aircraft's airframe replaced, with the keys
+    # and units of aircraft/<name>/airframe.yaml, flat ({roll_kp: 3.0}) or by section
+    # ({gains: {roll_kp: 3.0}}); see AirframeSpec.with_overrides
+    airframe_overrides: AirframeOverrides = {}
     lateral_m: FiniteFloat = 0.0  # d_i, positive to the right of the reference path
     along_m: FiniteFloat = 0.0  # s_i
     altitude_m: FiniteFloat = 100.0  # h_i above the origin
@@ -246,6 +255,11 @@ class UnicycleModel(_Strict):
 
 class JsbsimModel(_Strict):
     rate_hz: PositiveFloat = 120.0
+    # the wind an autopilot reports (WIND) is its estimate, not the gusts: the true wind at
+    # the aircraft low-passed with this time constant (0: the instantaneous total wind)
+    wind_estimate_tau_s: NonNegFloat = 3.0
+    # the aircraft are trimmed in still air; the steady wind then ramps in over this time
+    wind_ramp_s: NonNegFloat = 5.0
 
 
 class Model(_Strict):
@@ -269,6 +283,9 @@ class Turbulence(_Strict):
 class Gust(_Strict):
     t_s: NonNegFloat
     duration_s: PositiveFloat
+    # step: the vector is added to the wind on [t_s, t_s + duration_s); cosine: one minus
+    # cosine up to the vector's magnitude at mid-duration and back (JSBSim's cosine gust)
+    shape: Literal["step", "cosine"] = "step"
     north_mps: FiniteFloat = 0.0
     east_mps: FiniteFloat = 0.0
     down_mps: FiniteFloat = 0.0
@@ -431,17 +448,28 @@ def mission_graph(mission: Mission) -> Graph:
 _UNICYCLE_LIMITS = {"bank_limit_deg": 60.0, "airspeed_min_mps": 1.0, "airspeed_max_mps": 30.0}
 
 
-def airframe_limits(mission: Mission, aid: int) -> Limits:
-    """The guidance limits of one aircraft: its airframe's, overridden by the mission."""
+def airframe_spec(mission: Mission, aid: int):
+    """The :class:`~cpf_guidance.sim.airframes.AirframeSpec` of aircraft ``aid``, with the
+    mission's ``airframe_overrides`` applied (ValueError names a bad override)."""
+    from cpf_guidance.sim.airframes import load_airframe
+
     a = mission.aircraft_by_id(aid)
-    base = _airframe_defaults(a.airframe)
+    spec = load_airframe(a.airframe)
+    return spec.with_overrides(a.airframe_overrides) if a.airframe_overrides else spec
+
+
+def airframe_limits(mission: Mission, aid: int) -> Limits:
+    """The guidance limits of one aircraft: its airframe's (with the mission's
+    ``airframe_overrides``), overridden by its ``limits``."""
+    a = mission.aircraft_by_id(aid)
+    base = _airframe_defaults(a.airframe, a.airframe_overrides)
     over = {k: v for k, v in a.limits.model_dump().items() if v is not None}
     vals = {**base, **over}
     return Limits(math.radians(vals["bank_limit_deg"]), vals["airspeed_min_mps"],
                   vals["airspeed_max_mps"])
 
 
-def _airframe_defaults(name: str) -> dict[str, float]:
+def _airframe_defaults(name: str, overrides: dict | None = None) -> dict[str, float]:
     try:
         from cpf_guidance.sim.airframes import load_airframe  # JSBSim side, optional here
     except ImportError:
@@ -452,12 +480,22 @@ def _airframe_defaults(name: str) -> dict[str, float]:
         except (FileNotFoundError, KeyError):
             spec = None
         if spec is not None:
+            if overrides:
+                spec = spec.with_overrides(overrides)
             return {"bank_limit_deg": math.degrees(spec.bank_limit_rad),
                     "airspeed_min_mps": spec.airspeed_min_mps,
                     "airspeed_max_mps": spec.airspeed_max_mps}
     if name == "unicycle":
         return dict(_UNICYCLE_LIMITS)
     raise KeyError(f"unknown airframe {name!r}")
+
+
+def _has_jsbsim(name: str) -> bool:
+    try:
+        from cpf_guidance.sim.airframes import load_airframe
+        return load_airframe(name).has_jsbsim
+    except (ImportError, ValueError, KeyError, FileNotFoundError):
+        return False
 
 
 def known_airframe(name: str) -> bool:
@@ -641,10 +679,21 @@ def _semantic_problems(m: Mission) -> list[Problem]:
         if not known_airframe(a.airframe):
             out.append(Problem(f"aircraft[{k}].airframe", f"unknown airframe {a.airframe!r}"))
         else:
+            if a.airframe_overrides:
+                try:
+                    _airframe_defaults(a.airframe, a.airframe_overrides)
+                except ValueError as exc:
+                    out.append(Problem(f"aircraft[{k}].airframe_overrides", str(exc)))
+                    continue
             try:
                 airframe_limits(m, a.id)
             except ValueError as exc:
                 out.append(Problem(f"aircraft[{k}].limits", str(exc)))
+            start_alt = a.start.alt_m if a.start.alt_m is not None else a.altitude_m
+            if start_alt <= 0.0 and _has_jsbsim(a.airframe):
+                out.append(Problem(f"aircraft[{k}].start.alt_m",
+                                   f"a JSBSim aircraft must start above the ground (the "
+                                   f"origin's height), got {start_alt:g} m"))
     try:
         graph = mission_graph(m)
         if len(ids) > 1:
@@ -682,6 +731,13 @@ def _semantic_problems(m: Mission) -> list[Problem]:
             out.append(Problem(f"faults[{k}].duration_s", f"a {f.kind} needs a duration"))
         if f.t_s >= m.session.duration_s:
             out.append(Problem(f"faults[{k}].t_s", "the fault would come after the end"))
+    cosine = sorted((g.t_s, g.t_s + g.duration_s) for g in m.environment.gusts
+                    if g.shape == "cosine")
+    for (_, end), (start, _) in itertools.pairwise(cosine):
+        if start < end:
+            out.append(Problem("environment.gusts",
+                               f"cosine gusts overlap (one at {start:g} s starts before the "
+                               f"previous one ends at {end:g} s); JSBSim flies one at a time"))
     c = m.coordination
     if c.silence_timeout_s is not None and c.mode != "periodic":
         if c.refresh_s is None or c.refresh_s >= c.silence_timeout_s:

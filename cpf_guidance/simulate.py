@@ -129,6 +129,9 @@ def run_inprocess(mission: Mission, model: str | None = None, out: Path | None =
         if failed is not None:
             outcome = _OUTCOMES.get(failed[1], RunOutcome.NUMERICAL_FAILURE)
             reason = f"aircraft {failed[0]}: {failed[1]} at t = {seconds((k + 1) * frame_us):.2f} s"
+            detail = getattr(vehicles[failed[0]], "outcome_detail", None)
+            if detail is not None and detail():
+                reason += f" ({detail()})"
             break
     if bar is not None:
         bar.close()

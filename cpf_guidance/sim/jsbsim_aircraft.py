@@ -60,11 +60,22 @@ class TrimError(RuntimeError):
     Attributes
     ----------
     airframe : the airframe's name.
+    detail : what failed, without the names.
+    aircraft_id : the mission's aircraft id, when a team runner knows it (then the message
+        starts with "aircraft N").
     """
 
-    def __init__(self, airframe: str, message: str) -> None:
-        super().__init__(f"airframe '{airframe}': {message}")
+    def __init__(self, airframe: str, message: str, aircraft_id: int | None = None) -> None:
+        who = f"airframe '{airframe}'" if aircraft_id is None else \
+            f"aircraft {aircraft_id} (airframe '{airframe}')"
+        super().__init__(f"{who}: {message}")
         self.airframe = airframe
+        self.detail = message
+        self.aircraft_id = aircraft_id
+
+    def for_aircraft(self, aircraft_id: int) -> TrimError:
+        """The same failure, naming the mission's aircraft as well."""
+        return TrimError(self.airframe, self.detail, aircraft_id)
 
 
 class ModelLoadError(RuntimeError):
