@@ -56,17 +56,22 @@ def cmd_check(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _num(x: object, spec: str) -> str:
+    """A summary number formatted, or 'n/a' (a NaN is stored as null in summary.json)."""
+    return format(x, spec) if isinstance(x, (int, float)) else "n/a"
+
+
 def _print_summary(s: dict) -> None:
     f = s["formation"]
     print(f"{s['mission']} [{s['model']}, {s['transport']}, {s['coordination']}]: "
           f"{s['outcome']}{' — ' + s['reason'] if s['reason'] else ''}")
     print(f"  {s['duration_s']:.1f} s simulated in {s['wall_s']:.2f} s "
-          f"({s['real_time_factor']:.1f}× real time); final spread {f['final_spread_m']:.4g} m, "
-          f"settled at {f['settle_time_s']} s")
+          f"({_num(s['real_time_factor'], '.1f')}× real time); final spread "
+          f"{_num(f['final_spread_m'], '.4g')} m, settled at {f['settle_time_s']} s")
     for a in s["aircraft"]:
         print(f"  aircraft {a['id']}: {a['events']} events / {s['periodic_equivalent_updates']} "
               f"periodic, {a['messages_sent']} sent, {a['messages_rejected']} rejected, "
-              f"cross-track RMS {a['cross_track_rms_m']:.3g} m")
+              f"cross-track RMS {_num(a['cross_track_rms_m'], '.3g')} m")
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:

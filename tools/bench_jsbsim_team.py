@@ -1,0 +1,162 @@
+#!/usr/bin/env python3
+"""Real-time factor of ``cpf simulate --model jsbsim`` against bare JSBSim, side by side.
+
+For 1, 3 and 10 aircraft (the default mission's formation widened to N parallel lines 40 m
+apart, chain topology, self-triggered; calm air) it measures, in one run and interleaved
+so that machine noise hits both alike:
+
+- ``simulate``: :func:`cpf_guidance.simulate.run_inprocess` exactly as ``cpf simulate
+  --model jsbsim --no-plots`` runs it (autopilot road: stand-in, ArduPlane-like endpoint,
+  MAVLink messages, companion core, agents; the run folder written without plots). Its
+  real-time factor is the summary's (simulated time / wall time of the run, vehicle
+  construction and trim included, writing the folder excluded);
+- ``bare``: the same aircraft (same airframe, trim, inner loops, environment) stepped with
+  ``FGFDMExec.run()`` at the same JSBSim rate, frame by frame, with nothing else: the floor;
+
+and prints both real-time factors and their ratio (best of ``--repeats``). ``--profile N``
+adds a cProfile of the N-aircraft simulation, its own time grouped by where it is spent.
+
+This is a benchmark: it reads the wall clock (time.perf_counter), which no simulation code
+does. Usage::
+
+    python tools/bench_jsbsim_team.py [--seconds 60] [--repeats 3] [--sizes 1 3 10]
+                                      [--profile 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import pstats
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from cpf_guidance.mission import Mission, default_mission_path, load_mission  # noqa: E402
+from cpf_guidance.sim.team import make_jsbsim_team  # noqa: E402
+from cpf_guidance.simulate import run_inprocess  # noqa: E402
+
+
+def team_mission(n: int, seconds: float) -> Mission:
+    """The default mission with ``n`` aircraft on parallel lines 40 m apart."""
+    base = load_mission(default_mission_path())
+    aircraft = []
+    for k in range(n):
+        lateral = 40.0 * (k - (n - 1) / 2.0)
+        aircraft.append({
+            "id": k + 1, "airframe": "cpfuav", "lateral_m": lateral,
+            "altitude_m": 100.0 + 10.0 * k,
+            "start": {"north_m": -50.0 * (k % 3), "east_m": lateral + 10.0 * ((k % 2) * 2 - 1),
+                      "heading_deg": 10.0 * ((k % 3) - 1), "airspeed_mps": 20.0},
+        })
+    coord = base.coordination.model_dump(mode="python")
+    coord["topology"] = "chain"
+    session = {"duration_s": seconds, "lockstep": True}
+    return base.with_overrides(name=f"bench_{n}", aircraft=aircraft, coordination=coord,
+                               session=session)
+
+
+def run_simulate(mission: Mission) -> float:
+    """Wall time of one in-process JSBSim run (the summary's, construction included)."""
+    with tempfile.TemporaryDirectory(prefix="cpf-bench-") as tmp:
+        summary, _ = run_inprocess(mission, "jsbsim", Path(tmp) / "run", plots=False)
+    if summary["outcome"] != "completed":
+        raise RuntimeError(f"{mission.name}: {summary['outcome']} {summary['reason']}")
+    return float(summary["wall_s"])
+
+
+def run_bare(mission: Mission) -> float:
+    """Wall time of stepping the same aircraft with FGFDMExec.run() and nothing else."""
+    team = make_jsbsim_team(mission)
+    runs = [v.aircraft.fdm.run for v in team.values()]
+    per_frame = round(mission.model.jsbsim.rate_hz / mission.guidance.rate_hz)
+    frames = round(mission.session.duration_s * mission.guidance.rate_hz)
+    t0 = time.perf_counter()
+    for _ in range(frames):
+        for run in runs:
+            for _ in range(per_frame):
+                run()
+    return time.perf_counter() - t0
+
+
+#: where the time of a profiled run goes, by source file (first match wins)
+GROUPS = (
+    ("JsbsimAircraft state/commands/envelope", ("sim/jsbsim_aircraft.py", "geodesy.py")),
+    ("vehicle (sim/team.py)", ("sim/team.py",)),
+    ("telemetry quantize (link/telemetry.py)", ("link/telemetry.py",)),
+    ("ArduPlane endpoint (link/arduplane.py)", ("link/arduplane.py",)),
+    ("codec (link/codec.py)", ("link/codec.py",)),
+    ("pymavlink generated (link/cpfmav.py)", ("link/cpfmav.py",)),
+    ("companion core (link/companion_core.py)", ("link/companion_core.py",)),
+    ("stand-in (sim/standin.py)", ("sim/standin.py",)),
+    ("estimation noise (estimation.py)", ("estimation.py",)),
+    ("agent, coordination, paths (core/)", ("/core/",)),
+    ("run log (runfolder.py)", ("runfolder.py",)),
+    ("team runner (simulate.py, bus.py)", ("simulate.py", "bus.py")),
+)
+
+
+def _group(filename: str, func: str) -> str:
+    if "FGFDMExec" in func and "'run'" in func:
+        return "JSBSim FGFDMExec.run (C++)"
+    for name, keys in GROUPS:
+        if any(k in filename for k in keys):
+            return name
+    return "other (builtins, struct, numpy, ...)"
+
+
+def profile(mission: Mission) -> None:
+    prof = cProfile.Profile()
+    with tempfile.TemporaryDirectory(prefix="cpf-bench-") as tmp:
+        prof.runcall(run_inprocess, mission, "jsbsim", Path(tmp) / "run", plots=False)
+    stats = pstats.Stats(prof)
+    totals: dict[str, float] = defaultdict(float)
+    for (filename, _line, func), (_cc, _nc, tt, _ct, _callers) in stats.stats.items():
+        totals[_group(filename, func)] += tt
+    total = sum(totals.values())
+    n_frames = round(mission.session.duration_s * mission.guidance.rate_hz)
+    per = 1e6 / (n_frames * len(mission.aircraft))
+    print(f"\ncProfile of {mission.name} ({len(mission.aircraft)} aircraft, "
+          f"{mission.session.duration_s:g} s): own time by place, under the profiler "
+          f"(which inflates Python calls against C++)")
+    print(f"{'':44s} {'s':>7s} {'share':>7s} {'µs/aircraft-frame':>18s}")
+    for name, tt in sorted(totals.items(), key=lambda kv: -kv[1]):
+        print(f"{name:44s} {tt:7.3f} {100 * tt / total:6.1f}% {tt * per:18.1f}")
+    print(f"{'total':44s} {total:7.3f} {100.0:6.1f}% {total * per:18.1f}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per run")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1, 3, 10])
+    ap.add_argument("--profile", type=int, default=None, metavar="N",
+                    help="also profile the simulation of N aircraft")
+    args = ap.parse_args()
+    missions = {n: team_mission(n, args.seconds) for n in args.sizes}
+    best_sim = {n: float("inf") for n in args.sizes}
+    best_bare = {n: float("inf") for n in args.sizes}
+    for _ in range(args.repeats):
+        for n, m in missions.items():
+            best_sim[n] = min(best_sim[n], run_simulate(m))
+            best_bare[n] = min(best_bare[n], run_bare(m))
+    m0 = next(iter(missions.values()))
+    print(f"JSBSim {m0.model.jsbsim.rate_hz:g} Hz, guidance {m0.guidance.rate_hz:g} Hz, "
+          f"{args.seconds:g} s simulated, best of {args.repeats}")
+    print(f"{'aircraft':>8s} {'simulate RTF':>13s} {'bare RTF':>9s} {'ratio':>6s} "
+          f"{'simulate µs/ac-frame':>21s} {'bare µs/ac-frame':>17s}")
+    for n in args.sizes:
+        frames = args.seconds * m0.guidance.rate_hz * n
+        s, b = best_sim[n], best_bare[n]
+        print(f"{n:8d} {args.seconds / s:13.1f} {args.seconds / b:9.1f} {s / b:6.2f} "
+              f"{1e6 * s / frames:21.1f} {1e6 * b / frames:17.1f}")
+    if args.profile:
+        profile(missions.get(args.profile, team_mission(args.profile, args.seconds)))
+
+
+if __name__ == "__main__":
+    main()
