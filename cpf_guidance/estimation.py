@@ -97,7 +97,7 @@ class TelemetryEstimator:
         s = self.spec
         if s.zero:
             return truth
-        n = self.rng.standard_normal(6)
+        n = self.rng.standard_normal(6).tolist()  # Python floats: the same values, faster
         dn = s.bias_n_m + s.position_m * n[0]
         de = s.bias_e_m + s.position_m * n[1]
         north, east = truth.north_m + dn, truth.east_m + de

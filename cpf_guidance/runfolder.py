@@ -84,15 +84,18 @@ class TeamLog:
         self.events: dict[int, list[EventRecord]] = {a.id: [] for a in mission.aircraft}
         self.totals: dict[int, AircraftTotals] = {a.id: AircraftTotals() for a in mission.aircraft}
         self.extra_columns: list[str] = []
+        self._known_keys: frozenset[str] = frozenset(TRUTH_COLUMNS)
         self._paths = {a.id: aircraft_path(mission, a.id) for a in mission.aircraft}
 
     def add(self, aid: int, t_s: float, truth: dict[str, float], status: AgentStatus | None,
             altitude_cmd_m: float = math.nan) -> None:
         row: dict[str, float] = {"t_s": t_s}
         row.update(truth)
-        for k in truth:
-            if k not in TRUTH_COLUMNS and k not in self.extra_columns:
-                self.extra_columns.append(k)
+        if not truth.keys() <= self._known_keys:  # a new extra column (in order of arrival)
+            for k in truth:
+                if k not in TRUTH_COLUMNS and k not in self.extra_columns:
+                    self.extra_columns.append(k)
+            self._known_keys = frozenset(TRUTH_COLUMNS) | frozenset(self.extra_columns)
         if status is not None:
             row.update(gamma_m=status.gamma_m, theta_m=status.theta_m, vr_mps=status.vr_mps,
                        q_m=status.q_m, q_ref_m=status.q_ref_m, bound_m=status.bound_m,

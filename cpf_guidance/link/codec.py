@@ -42,6 +42,7 @@ import enum
 import hashlib
 import hmac
 import math
+import operator
 from collections import Counter
 from dataclasses import dataclass, field, fields
 
@@ -497,6 +498,13 @@ _PART_FIELDS: dict[type, tuple[str, ...]] = {
     t: tuple(f.name for f in fields(t)) for t in _PART_TO_CLASS
 }
 _ID_TO_PART: dict[int, type] = {cls.id: part for part, cls in _PART_TO_CLASS.items()}
+# field getters (operator.attrgetter: one C call for all fields, in MAVLink's order)
+_TO_MAVLINK: dict[type, tuple[type, operator.attrgetter]] = {
+    t: (cls, operator.attrgetter(*_PART_FIELDS[t])) for t, cls in _PART_TO_CLASS.items()
+}
+_FROM_MAVLINK: dict[int, tuple[type, operator.attrgetter]] = {
+    cls.id: (t, operator.attrgetter(*_PART_FIELDS[t])) for t, cls in _PART_TO_CLASS.items()
+}
 
 
 def telemetry_to_mavlink(
@@ -505,16 +513,17 @@ def telemetry_to_mavlink(
     """The MAVLink message of a telemetry field set (a list, in frame order, for a whole frame)."""
     if isinstance(part, TelemetryFrame):
         return [telemetry_to_mavlink(p) for p in part.parts()]  # type: ignore[misc]
-    t = type(part)
-    return _PART_TO_CLASS[t](*[getattr(part, name) for name in _PART_FIELDS[t]])
+    cls, get = _TO_MAVLINK[type(part)]
+    return cls(*get(part))
 
 
 def telemetry_from_mavlink(msg: MAVLinkMessage) -> TelemetryPart | None:
     """The telemetry field set of a decoded message, or None if it is not telemetry."""
-    t = _ID_TO_PART.get(msg.get_msgId())
-    if t is None:
+    entry = _FROM_MAVLINK.get(msg.get_msgId())
+    if entry is None:
         return None
-    return t(*[getattr(msg, name) for name in _PART_FIELDS[t]])
+    t, get = entry
+    return t(*get(msg))
 
 
 # ---------------------------------------------------------------------------------------------

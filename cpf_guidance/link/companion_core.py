@@ -43,6 +43,16 @@ GUIDED_MODE = 15  # ArduPlane custom_mode
 ONBOARD_COMPONENT_ID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
 
 
+#: where :meth:`CompanionCore.on_autopilot` keeps the latest of each telemetry message
+_TELEMETRY_SLOT: dict[int, str] = {
+    cpfmav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: "_gpi",
+    cpfmav.MAVLINK_MSG_ID_ATTITUDE: "_att",
+    cpfmav.MAVLINK_MSG_ID_VFR_HUD: "_hud",
+    cpfmav.MAVLINK_MSG_ID_WIND: "_wind",
+    cpfmav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: "_lpn",
+}
+
+
 class EngageState(enum.Enum):
     WAITING_TELEMETRY = "waiting_telemetry"
     WAITING_GUIDED = "waiting_guided"
@@ -135,17 +145,9 @@ class CompanionCore:
         if mid == cpfmav.MAVLINK_MSG_ID_COMMAND_ACK:
             self.counters.acks[(int(msg.command), int(msg.result))] += 1
             return
-        part = telemetry_from_mavlink(msg)
-        if isinstance(part, GlobalPositionInt):
-            self._gpi = part
-        elif isinstance(part, Attitude):
-            self._att = part
-        elif isinstance(part, VfrHud):
-            self._hud = part
-        elif isinstance(part, Wind):
-            self._wind = part
-        elif isinstance(part, LocalPositionNed):
-            self._lpn = part
+        slot = _TELEMETRY_SLOT.get(mid)
+        if slot is not None:
+            setattr(self, slot, telemetry_from_mavlink(msg))
 
     def autopilot_lost(self, t_us: int) -> CompanionStep:
         """The transport has heard nothing from the autopilot for too long (its own clock

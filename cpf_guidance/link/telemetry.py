@@ -292,62 +292,60 @@ _I16 = (-32768, 32767)
 _I32 = (-(2**31), 2**31 - 1)
 
 
+_F32_STAGE1 = struct.Struct("<20f")
+_F32_STAGE2 = struct.Struct("<4f")
+
+
+def _f32_all(packer: struct.Struct, values: tuple[float, ...]) -> tuple[float, ...]:
+    """:func:`f32` of every value in one pack/unpack (the same rounding: the same C cast);
+    value by value, with :func:`f32`'s ±inf, when one is beyond float32's range."""
+    try:
+        return packer.unpack(packer.pack(*values))
+    except OverflowError:
+        return tuple(f32(v) for v in values)
+
+
 def quantize(state: TelemetryInput, unix_epoch_us: int | None = None) -> TelemetryFrame:
     """The telemetry an ArduPlane-like autopilot sends for ``state`` (see the module table).
 
     ``unix_epoch_us`` is the UNIX time (µs) of autopilot boot for SYSTEM_TIME, or None when
     unknown (then time_unix_usec = 0, as ArduPilot without GPS time).
+
+    The float32 roundings are done in two batches (what is rounded, then what is scaled
+    from rounded values); the result is bit for bit that of rounding each value with
+    :func:`f32`, as the table above writes it.
     """
     boot_ms = (state.t_us // 1000) % (2**32)
     yaw_cd = yaw_sensor_cd(state.yaw_rad)
     alt_cm = _trunc_int(state.alt_msl_m * 100.0, *_I32)
-    gpi = GlobalPositionInt(
-        time_boot_ms=boot_ms,
-        lat=_trunc_int(round(state.lat_deg * 1e7), *_I32),
-        lon=_trunc_int(round(state.lon_deg * 1e7), *_I32),
-        alt=_trunc_int(alt_cm * 10.0, *_I32),
-        relative_alt=_trunc_int(f32(f32(state.rel_alt_m) * 1000.0), *_I32),
-        vx=_trunc_int(f32(f32(state.vn_mps) * 100.0), *_I16),
-        vy=_trunc_int(f32(f32(state.ve_mps) * 100.0), *_I16),
-        vz=_trunc_int(f32(f32(state.vd_mps) * 100.0), *_I16),
-        hdg=yaw_cd,
-    )
-    lpn = LocalPositionNed(
-        time_boot_ms=boot_ms,
-        x=f32(state.north_m),
-        y=f32(state.east_m),
-        z=f32(state.down_m),
-        vx=f32(state.vn_mps),
-        vy=f32(state.ve_mps),
-        vz=f32(state.vd_mps),
-    )
-    att = Attitude(
-        time_boot_ms=boot_ms,
-        roll=f32(state.roll_rad),
-        pitch=f32(state.pitch_rad),
-        yaw=f32(_wrap_pi(state.yaw_rad)),
-        rollspeed=f32(state.p_radps),
-        pitchspeed=f32(state.q_radps),
-        yawspeed=f32(state.r_radps),
-    )
-    hud = VfrHud(
-        airspeed=f32(state.airspeed_mps),
-        groundspeed=f32(state.groundspeed_mps),
-        heading=(yaw_cd // 100) % 360,
-        throttle=_trunc_int(state.throttle_frac * 100.0, 0, 100),
-        alt=f32(alt_cm * 0.01),
-        climb=f32(-state.vd_mps),
-    )
     wn, we, wd = state.wind_n_mps, state.wind_e_mps, state.wind_d_mps
-    wind = Wind(
-        direction=f32(math.degrees(math.atan2(-we, -wn))),
-        speed=f32(math.sqrt(wn * wn + we * we + wd * wd)),
-        speed_z=f32(wd),
+    vd = state.vd_mps
+    (rel32, vn32, ve32, vd32, x32, y32, z32, roll32, pitch32, yaw32, p32, q32, r32, air32,
+     gs32, alt32, climb32, wdir32, wspd32, wz32) = _f32_all(_F32_STAGE1, (
+        state.rel_alt_m, state.vn_mps, state.ve_mps, vd, state.north_m, state.east_m,
+        state.down_m, state.roll_rad, state.pitch_rad, _wrap_pi(state.yaw_rad),
+        state.p_radps, state.q_radps, state.r_radps, state.airspeed_mps,
+        state.groundspeed_mps, alt_cm * 0.01, -vd, math.degrees(math.atan2(-we, -wn)),
+        math.sqrt(wn * wn + we * we + wd * wd), wd))
+    rel_mm, vx_cm, vy_cm, vz_cm = _f32_all(_F32_STAGE2, (
+        rel32 * 1000.0, vn32 * 100.0, ve32 * 100.0, vd32 * 100.0))
+    gpi = GlobalPositionInt(
+        boot_ms,
+        _trunc_int(round(state.lat_deg * 1e7), *_I32),
+        _trunc_int(round(state.lon_deg * 1e7), *_I32),
+        _trunc_int(alt_cm * 10.0, *_I32),
+        _trunc_int(rel_mm, *_I32),
+        _trunc_int(vx_cm, *_I16),
+        _trunc_int(vy_cm, *_I16),
+        _trunc_int(vz_cm, *_I16),
+        yaw_cd,
     )
-    systime = SystemTime(
-        time_unix_usec=0 if unix_epoch_us is None else unix_epoch_us + state.t_us,
-        time_boot_ms=boot_ms,
-    )
+    lpn = LocalPositionNed(boot_ms, x32, y32, z32, vn32, ve32, vd32)
+    att = Attitude(boot_ms, roll32, pitch32, yaw32, p32, q32, r32)
+    hud = VfrHud(air32, gs32, (yaw_cd // 100) % 360,
+                 _trunc_int(state.throttle_frac * 100.0, 0, 100), alt32, climb32)
+    wind = Wind(wdir32, wspd32, wz32)
+    systime = SystemTime(0 if unix_epoch_us is None else unix_epoch_us + state.t_us, boot_ms)
     return TelemetryFrame(gpi, lpn, att, hud, wind, systime)
 
 
