@@ -14,13 +14,15 @@ so that machine noise hits both alike:
   ``FGFDMExec.run()`` at the same JSBSim rate, frame by frame, with nothing else: the floor;
 
 and prints both real-time factors and their ratio (best of ``--repeats``). ``--profile N``
-adds a cProfile of the N-aircraft simulation, its own time grouped by where it is spent.
+adds a cProfile of the N-aircraft simulation, its own time grouped by where it is spent;
+``--stages N`` times each stage of the road (a copy of the road's loop with timers, no
+profiler, so the shares are not distorted).
 
 This is a benchmark: it reads the wall clock (time.perf_counter), which no simulation code
 does. Usage::
 
     python tools/bench_jsbsim_team.py [--seconds 60] [--repeats 3] [--sizes 1 3 10]
-                                      [--profile 3]
+                                      [--profile 3] [--stages 3]
 """
 
 from __future__ import annotations
@@ -129,13 +131,116 @@ def profile(mission: Mission) -> None:
     print(f"{'total':44s} {total:7.3f} {100.0:6.1f}% {total * per:18.1f}")
 
 
+def stages(mission: Mission) -> None:
+    """Wall time per call of each stage of the autopilot road, without a profiler.
+
+    The loop is a copy of ``simulate._autopilot_frames`` with a timer around each call;
+    keep it in step with that function.
+    """
+    from cpf_guidance.bus import InMemoryBus, LinkFaults
+    from cpf_guidance.core.agent import Agent
+    from cpf_guidance.core.types import seconds
+    from cpf_guidance.link.codec import LinkCodec
+    from cpf_guidance.link.companion_core import (
+        ONBOARD_COMPONENT_ID, CompanionConfig, CompanionCore,
+    )
+    from cpf_guidance.mission import build_agent_params
+    from cpf_guidance.runfolder import TeamLog
+    from cpf_guidance.seeding import rng
+    from cpf_guidance.sim.standin import build_standin
+
+    pc = time.perf_counter
+    vehicles = make_jsbsim_team(mission)
+    agents = {aid: Agent(build_agent_params(mission, aid)) for aid in sorted(vehicles)}
+    o = mission.origin
+    st = {aid: build_standin(mission, aid, vehicles[aid]) for aid in agents}
+    cores = {aid: CompanionCore(agents[aid], CompanionConfig(
+        aid, mission.guidance.rate_hz, o.lat_deg, o.lon_deg, o.alt_m)) for aid in agents}
+    up = {aid: LinkCodec(aid, ONBOARD_COMPONENT_ID) for aid in agents}
+    down = {aid: LinkCodec(aid, 1) for aid in agents}
+    log = TeamLog(mission)
+    net = mission.network
+    frame_us = mission.frame_us
+    bus = InMemoryBus(frame_us, LinkFaults(net.loss, net.delay_s, net.jitter_s,
+                                           net.duplicate, net.reorder),
+                      rng=rng(mission.seed, 0, "network"))
+    t: dict[str, float] = defaultdict(float)
+
+    def to_standin(aid, t_us, msgs):
+        a = pc()
+        data = [up[aid].encode(x) for x in msgs]
+        b = pc()
+        dec = [m for x in data for m in down[aid].decode_datagram(x).messages]
+        c = pc()
+        replies = st[aid].command(t_us, dec)
+        d = pc()
+        for r in replies:
+            cores[aid].on_autopilot(r)
+        t["commands: LinkCodec.encode"] += b - a
+        t["commands: LinkCodec.decode_datagram"] += c - b
+        t["StandIn.command (endpoint: commands, demand)"] += d - c
+
+    for aid in agents:
+        to_standin(aid, 0, cores[aid].startup_messages())
+    n_frames = round(mission.session.duration_s * 1_000_000 / frame_us)
+    for k in range(n_frames):
+        t_us = k * frame_us
+        t_s = seconds(t_us)
+        a = pc()
+        inbox = bus.deliver(t_us)
+        t["bus"] += pc() - a
+        for aid in agents:
+            core = cores[aid]
+            a = pc()
+            st[aid].sensed(t_us)
+            b = pc()
+            msgs = st[aid].telemetry(t_us)
+            c = pc()
+            for m in msgs:
+                core.on_autopilot(m)
+            d = pc()
+            step = core.poll(inbox.get(aid, []))
+            e = pc()
+            bus.send(t_us, aid, list(step.to_neighbours))
+            f = pc()
+            t["StandIn.sensed (truth_input + estimation noise)"] += b - a
+            t["StandIn.telemetry (endpoint: quantize, messages)"] += c - b
+            t["CompanionCore.on_autopilot"] += d - c
+            t["CompanionCore.poll (estimate, Agent.step, commands)"] += e - d
+            t["bus"] += f - e
+            to_standin(aid, t_us, step.to_autopilot)
+            cmd = st[aid].last_command
+            a = pc()
+            truth = vehicles[aid].truth()
+            b = pc()
+            log.add(aid, t_s, truth, step.status, cmd.altitude_m)
+            c = pc()
+            t["JsbsimVehicle.truth"] += b - a
+            t["TeamLog.add (row, cross-track)"] += c - b
+        for veh in vehicles.values():
+            a = pc()
+            veh.advance(frame_us)
+            veh.outcome()
+            t["JsbsimVehicle.advance (JSBSim steps, envelope, state)"] += pc() - a
+    per = 1e6 / (n_frames * len(agents))
+    total = sum(t.values())
+    print(f"\nstages of the autopilot road, {mission.name} ({len(agents)} aircraft, "
+          f"{mission.session.duration_s:g} s), wall time without a profiler")
+    print(f"{'':56s} {'µs/aircraft-frame':>18s} {'share':>7s}")
+    for name, v in sorted(t.items(), key=lambda kv: -kv[1]):
+        print(f"{name:56s} {v * per:18.1f} {100 * v / total:6.1f}%")
+    print(f"{'total':56s} {total * per:18.1f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per run")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 3, 10])
     ap.add_argument("--profile", type=int, default=None, metavar="N",
-                    help="also profile the simulation of N aircraft")
+                    help="also profile the simulation of N aircraft (cProfile)")
+    ap.add_argument("--stages", type=int, default=None, metavar="N",
+                    help="also time each stage of the road for N aircraft (no profiler)")
     args = ap.parse_args()
     missions = {n: team_mission(n, args.seconds) for n in args.sizes}
     best_sim = {n: float("inf") for n in args.sizes}
@@ -156,6 +261,8 @@ def main() -> None:
               f"{1e6 * s / frames:21.1f} {1e6 * b / frames:17.1f}")
     if args.profile:
         profile(missions.get(args.profile, team_mission(args.profile, args.seconds)))
+    if args.stages:
+        stages(missions.get(args.stages, team_mission(args.stages, args.seconds)))
 
 
 if __name__ == "__main__":
