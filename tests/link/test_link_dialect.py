@@ -83,3 +83,19 @@ def test_telemetry_is_free_of_pymavlink():
         "assert not any(m.startswith('pymavlink') for m in sys.modules), 'imports pymavlink'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+
+
+def test_lockstep_ack_round_trips():
+    from cpf_guidance.link import cpfmav
+    from cpf_guidance.link.codec import LinkCodec
+    from cpf_guidance.link.lockstep import START, is_lockstep_ack, lockstep_ack
+
+    ack = cpfmav.MAVLink_cpf_lockstep_ack_message
+    assert ack.id == 24010
+    assert dict(zip(ack.fieldnames, ack.fieldtypes, strict=True))["time_usec"] == "uint64_t"
+    tx, rx = LinkCodec(7, 191), LinkCodec(7, 1)
+    data = tx.encode(lockstep_ack(123_000_000, 7, coord_sent=2)) + tx.encode(
+        lockstep_ack(0, 7, start=True))
+    a, b = rx.decode_datagram(data).messages
+    assert is_lockstep_ack(a) and a.time_usec == 123_000_000 and a.coord_sent == 2
+    assert a.flags == 0 and b.flags == START and b.time_usec == 0

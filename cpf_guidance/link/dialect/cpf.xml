@@ -13,6 +13,8 @@
   - theta, v_r and q are double so that values cross the link bit-exactly: a SITL run
     reproduces an in-process run bit-identically.
   - target_system 0 means broadcast (every neighbour); target_component 0 means any.
+  - CPF_LOCKSTEP_ACK (24010) belongs to the lockstep SITL only (cpf_guidance/link/lockstep.py):
+    a companion's "done with frame k" signal to its autopilot stand-in.
   - Leaving and rejoining coordination are CPF_EVENT flags (CPF_EVENT_FLAGS LEAVING and
     REJOIN), not a message of their own: a leaving aircraft's last θ, v_r and sequence
     number travel with the announcement, so neighbours drop it with a consistent state.
@@ -39,6 +41,12 @@
       </entry>
       <entry value="16" name="CPF_EVENT_FLAGS_REJOIN">
         <description>The sender is back after LEAVING; neighbours re-admit it.</description>
+      </entry>
+    </enum>
+    <enum name="CPF_LOCKSTEP_FLAGS" bitmask="true">
+      <description>Kind of a CPF_LOCKSTEP_ACK (the flags field).</description>
+      <entry value="1" name="CPF_LOCKSTEP_FLAGS_START">
+        <description>The companion has sent its start-up requests (stream intervals) and waits for the first frame; time_usec is 0.</description>
       </entry>
     </enum>
   </enums>
@@ -70,6 +78,14 @@
       <field type="uint32_t" name="seq">Replier's reply sequence number.</field>
       <field type="uint8_t" name="target_system">System that asked.</field>
       <field type="uint8_t" name="target_component">Component addressed, 0 for any.</field>
+    </message>
+    <message id="24010" name="CPF_LOCKSTEP_ACK">
+      <description>Lockstep SITL only (never sent to a real autopilot): the companion is done with the frame at time_usec. It sends, for each frame, first its coordination datagrams to its neighbours, then its commands to the autopilot, then this message; the stand-in applies the commands and advances only when every companion has acknowledged the frame.</description>
+      <field type="uint64_t" name="time_usec" units="us">Autopilot time of the frame done (GLOBAL_POSITION_INT.time_boot_ms x 1000 of that frame); 0 with flags START.</field>
+      <field type="uint32_t" name="coord_sent">Coordination datagrams the sender sent to its neighbours for this frame (diagnostics).</field>
+      <field type="uint8_t" name="target_system">Autopilot (stand-in) system id.</field>
+      <field type="uint8_t" name="target_component">Autopilot component id.</field>
+      <field type="uint8_t" name="flags" enum="CPF_LOCKSTEP_FLAGS" display="bitmask">Kind of acknowledgement.</field>
     </message>
   </messages>
 </mavlink>
