@@ -232,6 +232,24 @@ class LimitsSpec(_Strict):
 AirframeOverrides = dict[str, Union[FiniteFloat, dict[str, FiniteFloat]]]
 
 
+Port = Annotated[int, Field(ge=1, le=65535)]
+
+
+class LinkSpec(_Strict):
+    """Where an aircraft's MAVLink links live (the SITL session and the drop-in companion).
+
+    ``autopilot_port``: UDP port of the aircraft's autopilot stand-in (``cpf vehicle``
+    listens on it, the companion sends to it). ``coordination_host``/``coordination_port``:
+    the address this aircraft's companion listens on for its neighbours, and the address its
+    neighbours send to. ``null`` ports: ``cpf sitl`` finds free ones (``cpf companion``
+    needs them set).
+    """
+
+    autopilot_port: Union[Port, None] = None
+    coordination_host: Annotated[str, Field(min_length=1)] = "127.0.0.1"
+    coordination_port: Union[Port, None] = None
+
+
 class AircraftSpec(_Strict):
     id: Annotated[int, Field(ge=1, le=255)]  # the MAVLink system id
     airframe: str = "unicycle"
@@ -245,6 +263,7 @@ class AircraftSpec(_Strict):
     gamma0_m: Union[FiniteFloat, None] = None  # None: nearest path point at engagement
     start: Start = Start()
     limits: LimitsSpec = LimitsSpec()
+    link: LinkSpec = LinkSpec()
 
 
 class UnicycleModel(_Strict):
@@ -750,6 +769,35 @@ def _semantic_problems(m: Mission) -> list[Problem]:
     for k, a in enumerate(m.aircraft):
         if a.start.airspeed_mps is None and a.airframe == "unicycle":
             pass
+    out += _link_problems(m)
+    return out
+
+
+def _link_problems(m: Mission) -> list[Problem]:
+    """Two aircraft's links on one port, or a coordination port that is a stand-in's."""
+    out: list[Problem] = []
+    seen_ap: dict[int, int] = {}
+    seen_coord: dict[tuple[str, int], int] = {}
+    for k, a in enumerate(m.aircraft):
+        ln = a.link
+        if ln.autopilot_port is not None:
+            if ln.autopilot_port in seen_ap:
+                out.append(Problem(f"aircraft[{k}].link.autopilot_port",
+                                   f"port {ln.autopilot_port} is also aircraft "
+                                   f"{seen_ap[ln.autopilot_port]}'s"))
+            seen_ap.setdefault(ln.autopilot_port, a.id)
+        if ln.coordination_port is not None:
+            key = (ln.coordination_host, ln.coordination_port)
+            if key in seen_coord:
+                out.append(Problem(f"aircraft[{k}].link.coordination_port",
+                                   f"{key[0]}:{key[1]} is also aircraft {seen_coord[key]}'s"))
+            seen_coord.setdefault(key, a.id)
+    for k, a in enumerate(m.aircraft):
+        p = a.link.coordination_port
+        if p is not None and p in seen_ap and a.link.coordination_host in (
+                "127.0.0.1", "localhost", "0.0.0.0"):
+            out.append(Problem(f"aircraft[{k}].link.coordination_port",
+                               f"port {p} is aircraft {seen_ap[p]}'s autopilot port"))
     return out
 
 

@@ -109,3 +109,25 @@ def test_overrides_and_agent_params():
     assert p.coordination.lower_bound_s == pytest.approx((1 / 3) / (3 * (4 / 3)))
     assert dict(p.priors) == {2: 2.0, 3: 4.0}
     assert m.frame_us == 10_000
+
+
+def test_link_section_defaults_and_clashes():
+    from cpf_guidance.mission import MissionError, load_mission
+
+    m = load_mission("mission_configs/paper_fig3.yaml")
+    assert all(a.link.autopilot_port is None and a.link.coordination_port is None
+               for a in m.aircraft)
+    assert m.aircraft[0].link.coordination_host == "127.0.0.1"
+    ok = load_mission("mission_configs/paper_fig3.yaml", [
+        "aircraft[0].link={autopilot_port: 15000, coordination_port: 15100}",
+        "aircraft[1].link.autopilot_port=15001"])
+    assert ok.aircraft[0].link.coordination_port == 15100
+    with pytest.raises(MissionError) as err:
+        load_mission("mission_configs/paper_fig3.yaml", [
+            "aircraft[0].link.autopilot_port=15000", "aircraft[1].link.autopilot_port=15000",
+            "aircraft[2].link.coordination_port=15000"])
+    text = str(err.value)
+    assert "aircraft[1].link.autopilot_port: port 15000 is also aircraft 1's" in text
+    assert "aircraft[2].link.coordination_port: port 15000 is aircraft 1's autopilot" in text
+    with pytest.raises(MissionError, match=r"aircraft\[2\]\.link\.autopilot_port"):
+        load_mission("mission_configs/paper_fig3.yaml", ["aircraft[2].link.autopilot_port=0"])
