@@ -7,6 +7,12 @@
     cpf report DIR                               (re)draw the plots of a run folder
     cpf campaign CAMPAIGN.yaml --out DIR         a sweep / Monte Carlo on Dask (resumable)
          [--scheduler ADDRESS] [--workers N]
+    cpf sitl [MISSION.yaml] --out DIR            the multi-process SITL over MAVLink/UDP
+         [--duration S] [--seed N] [--realtime] [--model ...] [--set KEY=VALUE ...]
+    cpf vehicle MISSION.yaml [--aircraft ID ...] autopilot stand-ins on their UDP ports
+         [--model unicycle|jsbsim] [--lockstep|--realtime]
+    cpf companion --mission MISSION.yaml --aircraft ID --autopilot URL
+                                                 one aircraft's guidance (drop-in use)
 
 Exit codes: 0 success; 1 the run ended early (crash, stall, a child died, interrupted: the
 summary names the reason); 2 bad input (mission file, arguments).
@@ -83,7 +89,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     try:
         summary, _ = run_inprocess(mission, args.model, Path(args.out), plots=not args.no_plots,
-                                   progress=sys.stderr.isatty() and not args.quiet)
+                                   progress=sys.stderr.isatty() and not args.quiet,
+                                   road=args.road)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return EXIT_RUN_FAILED
@@ -91,6 +98,80 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         _print_summary(summary)
         print(f"  run folder: {args.out}")
     return EXIT_OK if summary["outcome"] == "completed" else EXIT_RUN_FAILED
+
+
+def _load_session_mission(args: argparse.Namespace):
+    """The mission of ``cpf sitl``: the file given, else the shipped default."""
+    if not args.mission and not default_mission_path().exists():
+        raise MissionError([], f"no mission given and {default_mission_path()} does not exist "
+                               f"yet: pass a mission file, e.g. mission_configs/paper_fig3.yaml")
+    return load_for(args)
+
+
+def cmd_sitl(args: argparse.Namespace) -> int:
+    from cpf_guidance.sitl.session import SessionOptions, run_session
+    try:
+        mission = _load_session_mission(args)
+    except MissionError as exc:
+        print(exc, file=sys.stderr)
+        return EXIT_BAD_INPUT
+    opts = SessionOptions(mission, Path(args.out), model=args.model, realtime=args.realtime,
+                          plots=not args.no_plots,
+                          progress=args.progress or (sys.stderr.isatty() and not args.quiet),
+                          timeout_s=args.timeout, gcs=tuple(args.gcs or ()),
+                          pilot=tuple(args.pilot or ()))
+    summary = run_session(opts)
+    if not args.quiet:
+        _print_summary(summary)
+        print(f"  run folder: {args.out}")
+    return EXIT_OK if summary["outcome"] == "completed" else EXIT_RUN_FAILED
+
+
+def cmd_vehicle(args: argparse.Namespace) -> int:
+    from cpf_guidance.sitl.vehicle import VehicleOptions, parse_pilot, run_vehicle
+    try:
+        mission = load_mission(args.mission, list(args.set or []))
+        pilot = tuple(parse_pilot(p) for p in args.pilot or ())
+        opts = VehicleOptions(
+            mission, args.model or mission.model.default, tuple(args.aircraft or ()),
+            lockstep=not args.realtime if (args.realtime or args.lockstep)
+            else mission.session.lockstep,
+            host=args.host, gcs=tuple(args.gcs or ()), pilot=pilot,
+            log_dir=Path(args.log_dir) if args.log_dir else None,
+            tlog_dir=Path(args.tlog_dir) if args.tlog_dir else None,
+            report_json=args.report_json, lockstep_timeout_s=args.lockstep_timeout)
+    except (MissionError, ValueError) as exc:
+        print(exc, file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        return run_vehicle(opts)
+    except OSError as exc:  # a port taken, ...
+        print(f"cpf vehicle: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+def cmd_companion(args: argparse.Namespace) -> int:
+    from cpf_guidance.companion import CompanionOptions, run_companion
+    try:
+        mission = load_mission(args.mission, list(args.set or []))
+        mission.aircraft_by_id(args.aircraft)
+        opts = CompanionOptions(
+            mission, args.aircraft, args.autopilot, autopilot_system_id=args.autopilot_sysid,
+            autopilot_component_id=args.autopilot_compid, lockstep=args.lockstep,
+            coordination_bind=args.coordination_bind,
+            log_dir=Path(args.log_dir) if args.log_dir else None,
+            tlog_dir=Path(args.tlog_dir) if args.tlog_dir else None,
+            autopilot_tlog=not args.no_autopilot_tlog, report_json=args.report_json)
+        for d in (opts.log_dir, opts.tlog_dir):
+            if d is not None:
+                d.mkdir(parents=True, exist_ok=True)
+        return run_companion(opts)
+    except (MissionError, ValueError, KeyError) as exc:
+        print(f"cpf companion: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        print(f"cpf companion: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -128,9 +209,76 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int)
     s.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a mission field (repeatable)")
+    s.add_argument("--road", choices=["direct", "autopilot"],
+                   help="direct (agent ↔ vehicle) or autopilot (through the stand-in and the "
+                        "companion core, as the SITL; default for jsbsim)")
     s.add_argument("--no-plots", action="store_true")
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(func=cmd_simulate)
+
+    t = sub.add_parser("sitl", help="the multi-process SITL session over MAVLink/UDP")
+    t.add_argument("mission", nargs="?", help="mission file (default: the shipped default)")
+    t.add_argument("--out", required=True, help="run folder to write")
+    t.add_argument("--model", choices=["unicycle", "jsbsim"],
+                   help="vehicle model (default: the mission's model.default)")
+    t.add_argument("--coordination", choices=["periodic", "event", "self"])
+    t.add_argument("--duration", type=float, help="simulated seconds")
+    t.add_argument("--seed", type=int)
+    t.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a mission field (repeatable)")
+    t.add_argument("--realtime", action="store_true",
+                   help="run against the wall clock (default: lockstep, as fast as possible)")
+    t.add_argument("--timeout", type=float, metavar="S", help="wall-time limit of the session")
+    t.add_argument("--gcs", action="append", metavar="URL",
+                   help="also stream every stand-in to this udpout URL (e.g. a GCS on "
+                        "udpout:127.0.0.1:14550)")
+    t.add_argument("--pilot", action="append", metavar="ID:T_S:MODE",
+                   help="switch aircraft ID's flight mode at T_S, as a pilot would")
+    t.add_argument("--progress", action="store_true", help="progress line even if not a tty")
+    t.add_argument("--no-plots", action="store_true")
+    t.add_argument("--quiet", action="store_true")
+    t.set_defaults(func=cmd_sitl)
+
+    v = sub.add_parser("vehicle", help="autopilot stand-ins, one MAVLink UDP port each")
+    v.add_argument("mission")
+    v.add_argument("--aircraft", type=int, action="append", metavar="ID",
+                   help="host this aircraft (repeatable; default: all)")
+    v.add_argument("--model", choices=["unicycle", "jsbsim"])
+    mode = v.add_mutually_exclusive_group()
+    mode.add_argument("--lockstep", action="store_true", help="wait for every companion's "
+                      "CPF_LOCKSTEP_ACK each frame (default: the mission's session.lockstep)")
+    mode.add_argument("--realtime", action="store_true", help="advance with the wall clock")
+    v.add_argument("--host", default="127.0.0.1", help="address to bind the ports on")
+    v.add_argument("--gcs", action="append", metavar="URL", help="also stream to this "
+                   "udpout URL (repeatable)")
+    v.add_argument("--pilot", action="append", metavar="ID:T_S:MODE")
+    v.add_argument("--set", action="append", metavar="KEY=VALUE")
+    v.add_argument("--log-dir", help="write truth records and vehicle.json here")
+    v.add_argument("--tlog-dir", help="write autopilot_<id>.tlog here")
+    v.add_argument("--lockstep-timeout", type=float, default=10.0, metavar="S")
+    v.add_argument("--report-json", action="store_true", help=argparse.SUPPRESS)
+    v.set_defaults(func=cmd_vehicle)
+
+    c2 = sub.add_parser("companion", help="one aircraft's guidance against an autopilot URL")
+    c2.add_argument("--mission", required=True)
+    c2.add_argument("--aircraft", type=int, required=True, metavar="ID")
+    c2.add_argument("--autopilot", required=True, metavar="URL",
+                    help="udpout://HOST:PORT (send to the autopilot) or udpin://HOST:PORT "
+                         "(listen for it)")
+    c2.add_argument("--autopilot-sysid", type=int, metavar="N",
+                    help="the autopilot's MAVLink system id (default: the aircraft id)")
+    c2.add_argument("--autopilot-compid", type=int, default=1, metavar="N")
+    c2.add_argument("--coordination-bind", metavar="HOST",
+                    help="address to listen on for neighbours (default: the mission's "
+                         "link.coordination_host)")
+    c2.add_argument("--lockstep", action="store_true",
+                    help="SITL only: acknowledge every frame (CPF_LOCKSTEP_ACK)")
+    c2.add_argument("--set", action="append", metavar="KEY=VALUE")
+    c2.add_argument("--log-dir", help="write status records and the result here")
+    c2.add_argument("--tlog-dir", help="write coord_<id>.tlog (and the autopilot link) here")
+    c2.add_argument("--no-autopilot-tlog", action="store_true")
+    c2.add_argument("--report-json", action="store_true", help=argparse.SUPPRESS)
+    c2.set_defaults(func=cmd_companion)
 
     r = sub.add_parser("report", help="(re)draw the plots of a run folder")
     r.add_argument("folder")

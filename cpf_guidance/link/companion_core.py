@@ -167,6 +167,16 @@ class CompanionCore:
         return (self._gpi is not None and self._att is not None and self._hud is not None
                 and self._gpi.time_boot_ms != self._last_step_ms)
 
+    @property
+    def due_t_us(self) -> int | None:
+        """Autopilot time (µs) of the step :meth:`poll` would run now, None if none is due."""
+        return self._gpi.time_boot_ms * 1000 if self.step_due else None  # type: ignore[union-attr]
+
+    @property
+    def last_step_ms(self) -> int | None:
+        """time_boot_ms of the last step run (None before the first)."""
+        return self._last_step_ms
+
     # ---------------------------------------------------------------- one step
     def poll(self, inbox: list[CoordMessage]) -> CompanionStep | None:
         """Run a guidance step if one is due; ``inbox`` holds the coordination messages

@@ -1,0 +1,353 @@
+"""The companion process (``cpf companion``): one aircraft's guidance next to its autopilot.
+
+The same command flies an autopilot stand-in in a ``cpf sitl`` session and a real ArduPlane
+on a companion computer (README, "Drop-in companion"). It holds three things:
+
+- an :class:`AutopilotLink`: one UDP socket to the autopilot (``udpout://HOST:PORT`` sends
+  to the autopilot's port; ``udpin://HOST:PORT`` listens and answers the address the
+  autopilot's messages come from). Only messages from the autopilot's system and component
+  id reach the guidance; others are counted.
+- a :class:`~cpf_guidance.link.companion_core.CompanionCore`: the stream requests, GUIDED
+  engagement, the guidance agent on the autopilot's clock (GLOBAL_POSITION_INT time_boot_ms),
+  the commands. It never arms, takes off or changes mode.
+- a :class:`~cpf_guidance.link.neighbours.NeighbourLink`: coordination with each neighbour
+  by explicit ``sendto`` to the address the mission gives it (``aircraft[].link``).
+
+The loop blocks in ``select`` on the two sockets and a signal pipe. For every datagram from
+the autopilot it feeds each message to the core and, when a guidance step is due, drains the
+coordination inbox, steps, then sends the coordination datagrams, then one datagram of
+commands (plus a 1 Hz HEARTBEAT, and in lockstep the CPF_LOCKSTEP_ACK last; see
+:mod:`cpf_guidance.link.lockstep`). The wall clock is used only for link housekeeping
+(re-sending the stream requests until telemetry flows, heartbeats while it does not, log
+flushing), never by the guidance.
+
+Nothing received from the network can stop it: undecodable bytes, other systems' messages,
+unknown senders and a clock that jumps back are counted and dropped. SIGINT/SIGTERM (or the
+parent process dying) end it cleanly, with its logs written.
+"""
+
+from __future__ import annotations
+
+import select
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+from cpf_guidance.core.agent import Agent
+from cpf_guidance.link import cpfmav
+from cpf_guidance.link.codec import LinkCodec
+from cpf_guidance.link.companion_core import (
+    ONBOARD_COMPONENT_ID, CompanionConfig, CompanionCore,
+)
+from cpf_guidance.link.lockstep import lockstep_ack
+from cpf_guidance.link.neighbours import NeighbourLink
+from cpf_guidance.link.udp import Address, DatagramSocket, LinkUrl, Scheme, TlogWriter, parse_url
+from cpf_guidance.mission import Mission, build_agent_params, mission_graph
+from cpf_guidance.runfolder import TeamLog
+from cpf_guidance.runtime import JsonLines, ParentWatch, StopSignals
+
+__all__ = ["CompanionOptions", "AutopilotLink", "CompanionProcess", "run_companion",
+           "neighbour_addresses"]
+
+_GPI = cpfmav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+
+
+@dataclass(frozen=True)
+class CompanionOptions:
+    """What ``cpf companion`` is told on its command line."""
+
+    mission: Mission
+    aircraft_id: int
+    autopilot_url: str
+    autopilot_system_id: int | None = None  # default: the aircraft id
+    autopilot_component_id: int = 1
+    lockstep: bool = False
+    coordination_bind: str | None = None  # default: the mission's coordination_host
+    log_dir: Path | None = None  # status records and the end-of-run result
+    tlog_dir: Path | None = None  # coordination (and autopilot) .tlog
+    autopilot_tlog: bool = True
+    report_json: bool = False  # JSON progress lines on stdout (for cpf sitl)
+    startup_retry_s: float = 2.0
+
+
+def neighbour_addresses(mission: Mission, aid: int) -> dict[int, Address]:
+    """aircraft id → coordination address of each neighbour of ``aid`` (ports must be set)."""
+    out: dict[int, Address] = {}
+    missing = []
+    for j in mission_graph(mission).neighbours(aid):
+        link = mission.aircraft_by_id(j).link
+        if link.coordination_port is None:
+            missing.append(j)
+        else:
+            out[j] = (link.coordination_host, link.coordination_port)
+    if missing:
+        raise ValueError(f"aircraft {aid}: neighbours {missing} have no link.coordination_port "
+                         f"in the mission (cpf sitl fills them in its session mission)")
+    return out
+
+
+class AutopilotLink:
+    """The companion's MAVLink link to its autopilot over UDP (see the module docstring)."""
+
+    def __init__(self, url: str | LinkUrl, system_id: int, component_id: int,
+                 autopilot_system_id: int, autopilot_component_id: int = 1,
+                 tlog: TlogWriter | None = None) -> None:
+        u = parse_url(url) if isinstance(url, str) else url
+        if u.scheme not in (Scheme.UDPIN, Scheme.UDPOUT):
+            raise ValueError(f"{u}: only udpin and udpout are implemented (TCP is not yet)")
+        self.url = u
+        self.codec = LinkCodec(system_id, component_id)
+        self.sock = DatagramSocket.for_url(u)
+        self.peer: Address | None = self.sock.default_peer
+        self.learn_peer = u.scheme is Scheme.UDPIN
+        self.autopilot = (autopilot_system_id, autopilot_component_id)
+        self.tlog = tlog
+        self.from_others: Counter = Counter()  # message type → count
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def send(self, t_us: int, msgs: Sequence[cpfmav.MAVLink_message]) -> bool:
+        """All of ``msgs`` in one datagram; False if there is no peer yet or it was dropped."""
+        if self.peer is None or not msgs:
+            return False
+        frames = [self.codec.encode(m) for m in msgs]
+        if self.tlog is not None:
+            for f in frames:
+                self.tlog.write(t_us, f)
+        return self.sock.sendto(b"".join(frames), self.peer)
+
+    def receive(self, t_us: int) -> list[list[cpfmav.MAVLink_message]]:
+        """The autopilot's messages of each datagram waiting now (one list per datagram)."""
+        out = []
+        sysid, compid = self.autopilot
+        while (item := self.sock.recv()) is not None:
+            data, addr = item
+            mine = []
+            for m in self.codec.decode_datagram(data).messages:
+                if self.tlog is not None:
+                    self.tlog.write(t_us, bytes(m.get_msgbuf()))
+                if m.get_srcSystem() == sysid and m.get_srcComponent() == compid:
+                    mine.append(m)
+                else:
+                    self.from_others[m.get_type()] += 1
+            if mine:
+                if self.learn_peer:
+                    self.peer = addr
+                out.append(mine)
+        return out
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class CompanionProcess:
+    """The companion's state and its loop; :func:`run_companion` builds and runs one."""
+
+    def __init__(self, opts: CompanionOptions) -> None:
+        m = opts.mission
+        aid = opts.aircraft_id
+        self.opts = opts
+        self.aid = aid
+        spec = m.aircraft_by_id(aid)
+        o = m.origin
+        self.agent = Agent(build_agent_params(m, aid))
+        self.cfg = CompanionConfig(aid, m.guidance.rate_hz, o.lat_deg, o.lon_deg, o.alt_m,
+                                   autopilot_system_id=opts.autopilot_system_id,
+                                   autopilot_component_id=opts.autopilot_component_id)
+        self.core = CompanionCore(self.agent, self.cfg)
+        neighbours = neighbour_addresses(m, aid)
+        bind_port = spec.link.coordination_port
+        if bind_port is None:
+            if neighbours:
+                raise ValueError(f"aircraft {aid}: link.coordination_port is not set")
+            bind_port = 0
+        bind = (opts.coordination_bind or spec.link.coordination_host, bind_port)
+        tl = opts.tlog_dir
+        self._tlogs: list[TlogWriter] = []
+        coord_tlog = self._tlog(tl / f"coord_{aid}.tlog") if tl else None
+        ap_tlog = self._tlog(tl / f"companion_autopilot_{aid}.tlog") if (
+            tl and opts.autopilot_tlog) else None
+        self.autopilot = AutopilotLink(opts.autopilot_url, aid, ONBOARD_COMPONENT_ID,
+                                       self.cfg.target_system, opts.autopilot_component_id,
+                                       ap_tlog)
+        self.neighbours = NeighbourLink(aid, bind, neighbours, component_id=ONBOARD_COMPONENT_ID,
+                                        lockstep=opts.lockstep, tlog=coord_tlog)
+        self.status = None
+        if opts.log_dir is not None:
+            from cpf_guidance.sitl.records import STATUS_COLUMNS, RecordWriter
+            self.status = RecordWriter(opts.log_dir / f"status_{aid}.rec", STATUS_COLUMNS,
+                                       {"aircraft": aid})
+        self.report = JsonLines() if opts.report_json else None
+        self.t_us = 0  # the autopilot's time as last seen
+        self.next_heartbeat_us = 0
+        self.clock_backwards = 0
+        self.stopped_by = ""
+        self._streaming = False  # telemetry has arrived since the last (re)start
+        self._startup_wall: float | None = None
+        self._last_gpi_wall: float | None = None
+        self._last_hb_wall = 0.0
+
+    def _tlog(self, path: Path) -> TlogWriter:
+        w = TlogWriter(path)
+        self._tlogs.append(w)
+        return w
+
+    # ------------------------------------------------------------------ messages
+    def _heartbeat(self) -> cpfmav.MAVLink_message:
+        return cpfmav.MAVLink_heartbeat_message(
+            cpfmav.MAV_TYPE_ONBOARD_CONTROLLER, cpfmav.MAV_AUTOPILOT_INVALID, 0, 0,
+            cpfmav.MAV_STATE_ACTIVE, 3)
+
+    def _startup(self, now: float) -> None:
+        msgs = self.core.startup_messages()
+        if self.opts.lockstep:
+            msgs.append(lockstep_ack(0, self.cfg.target_system, self.cfg.autopilot_component_id,
+                                     start=True))
+        if self.autopilot.send(self.t_us, msgs):
+            self._startup_wall = now
+
+    def _housekeeping(self, now: float) -> None:
+        """Stream requests until telemetry flows (and again when it stops); heartbeats."""
+        if self.autopilot.peer is None:
+            return
+        if self._streaming and not self.opts.lockstep and self._last_gpi_wall is not None \
+                and now - self._last_gpi_wall > self.opts.startup_retry_s:
+            self._streaming = False  # telemetry stopped: ask again (autopilot rebooted?)
+        if self._streaming:
+            return
+        if self._startup_wall is None or now - self._startup_wall >= self.opts.startup_retry_s:
+            self._startup(now)
+        if not self.opts.lockstep and now - self._last_hb_wall >= 1.0:
+            self._last_hb_wall = now
+            self.autopilot.send(self.t_us, [self._heartbeat()])
+
+    def _feed(self, msgs: list[cpfmav.MAVLink_message], now: float) -> None:
+        core = self.core
+        for m in msgs:
+            if m.get_msgId() == _GPI:
+                last = core.last_step_ms
+                if last is not None and m.time_boot_ms < last:
+                    self.clock_backwards += 1
+                    continue
+                self.t_us = m.time_boot_ms * 1000
+                self._streaming = True
+                self._last_gpi_wall = now
+            core.on_autopilot(m)
+
+    def _step(self) -> None:
+        core = self.core
+        t_us = core.due_t_us
+        assert t_us is not None
+        inbox = self.neighbours.drain(t_us)
+        step = core.poll(inbox)
+        assert step is not None
+        if self.status is not None:
+            from cpf_guidance.sitl.records import status_row
+            self.status.write(status_row(t_us, step.status))
+        n = self.neighbours.send(t_us, step.to_neighbours)
+        out = list(step.to_autopilot)
+        if t_us >= self.next_heartbeat_us:
+            out.append(self._heartbeat())
+            self.next_heartbeat_us = t_us + 1_000_000
+        if self.opts.lockstep:
+            out.append(lockstep_ack(t_us, self.cfg.target_system,
+                                    self.cfg.autopilot_component_id, coord_sent=n))
+        self.autopilot.send(t_us, out)
+        if self.report is not None:
+            self.report.maybe(aircraft=self.aid, t_us=t_us, state=step.state.value,
+                              events=self.agent.coord.counters.events)
+
+    # ------------------------------------------------------------------ loop
+    def run(self, signals: StopSignals) -> None:
+        parent = ParentWatch()
+        ap, nl = self.autopilot, self.neighbours
+        watch = [ap, signals] if self.opts.lockstep else [ap, nl, signals]
+        while not signals.stopped:
+            now = time.monotonic()
+            self._housekeeping(now)
+            ready, _, _ = select.select(watch, [], [], 0.25)
+            if signals.stopped:
+                break
+            if parent.orphaned():
+                self.stopped_by = "parent_died"
+                break
+            if nl in ready:
+                nl.poll(self.t_us)
+            if ap in ready:
+                now = time.monotonic()
+                for msgs in ap.receive(self.t_us):
+                    self._feed(msgs, now)
+                    if self.core.step_due:
+                        self._step()
+        if signals.signum is not None:
+            self.stopped_by = f"signal {signals.signum}"
+
+    # ------------------------------------------------------------------ results
+    def result(self) -> dict:
+        from cpf_guidance.simulate import collect_totals
+        from cpf_guidance.sitl.records import events_to_json, totals_to_json
+
+        log = TeamLog(self.opts.mission)
+        collect_totals(log, self.aid, self.agent)
+        c = self.core.counters
+        ap, nl = self.autopilot, self.neighbours
+        return {
+            "aircraft": self.aid,
+            "t_us": self.t_us,
+            "stopped_by": self.stopped_by,
+            "state": self.core.state.value,
+            "totals": totals_to_json(log.totals[self.aid]),
+            "events": events_to_json(log.events[self.aid]),
+            "companion": {
+                "steps": c.steps, "roll_commands": c.roll_commands,
+                "speed_commands": c.speed_commands, "altitude_commands": c.altitude_commands,
+                "acks": {f"{cmd}:{res}": n for (cmd, res), n in sorted(c.acks.items())},
+                "dropped_before_engage": c.dropped_before_engage,
+                "clock_backwards": self.clock_backwards,
+            },
+            "autopilot_link": {
+                "frames_in": ap.codec.counters.frames_in, "frames_out": ap.codec.counters.frames_out,
+                "rejected": ap.codec.counters.rejected,
+                "rejects": {r.value: n for r, n in ap.codec.counters.rejects.items()},
+                "from_others": dict(ap.from_others), "send_errors": ap.sock.send_errors,
+            },
+            "coordination_link": {
+                "sent": nl.sent, "received": nl.received, "late": nl.late,
+                "overflow": nl.overflow, "rejected": nl.rejected,
+                "rejects": nl.rejects_by_reason(), "send_errors": nl.sock.send_errors,
+                "address": list(nl.local_address),
+            },
+        }
+
+    def close(self) -> None:
+        if self.status is not None:
+            self.status.close()
+        for t in self._tlogs:
+            t.close()
+        self.autopilot.close()
+        self.neighbours.close()
+
+
+def run_companion(opts: CompanionOptions) -> int:
+    """Run until stopped; write the result into ``opts.log_dir``. Returns an exit code."""
+    signals = StopSignals()
+    proc = CompanionProcess(opts)
+    try:
+        if opts.report_json:
+            JsonLines().now(aircraft=opts.aircraft_id, ready=True,
+                            coordination=list(proc.neighbours.local_address))
+        else:
+            print(f"cpf companion: aircraft {opts.aircraft_id}, autopilot {proc.autopilot.url}, "
+                  f"coordination on {proc.neighbours.local_address[0]}:"
+                  f"{proc.neighbours.local_address[1]}", file=sys.stderr)
+        proc.run(signals)
+    finally:
+        if opts.log_dir is not None:
+            from cpf_guidance.sitl.records import write_json
+            write_json(opts.log_dir / f"companion_{opts.aircraft_id}.json", proc.result())
+        proc.close()
+    return 0

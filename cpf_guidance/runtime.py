@@ -1,0 +1,150 @@
+"""Process plumbing shared by the long-running commands (``cpf vehicle``, ``companion``, ``sitl``).
+
+- :class:`StopSignals`: SIGINT and SIGTERM set a flag and write a byte to a wake-up pipe
+  that a ``select`` loop watches, so a process blocked on its sockets stops at once, finishes
+  the frame it is in and writes its logs (no exception thrown into the middle of a frame).
+- :func:`spawn`: a child in its own process group (a terminal's Ctrl-C reaches only the
+  session, which then stops its children in order), killed by the kernel if its parent dies
+  (``PR_SET_PDEATHSIG``; the child also watches its parent id, see :class:`ParentWatch`).
+- :func:`stop`: SIGTERM to a child's process group, SIGKILL after a timeout; reaps it.
+- :class:`JsonLines`: a child's one-line JSON reports to its parent on stdout.
+
+Wall-clock time appears here and in the I/O loops only, never in guidance logic.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from typing import IO, Any, Sequence
+
+__all__ = ["StopSignals", "ParentWatch", "spawn", "stop", "JsonLines", "alive"]
+
+_PR_SET_PDEATHSIG = 1
+
+
+class StopSignals:
+    """SIGINT/SIGTERM → :attr:`stopped` and a readable :meth:`fileno` (for ``select``)."""
+
+    def __init__(self, signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM)) -> None:
+        self.signum: int | None = None
+        self._r, self._w = os.pipe()
+        os.set_blocking(self._r, False)
+        os.set_blocking(self._w, False)
+        signal.set_wakeup_fd(self._w, warn_on_full_buffer=False)
+        for s in signals:
+            signal.signal(s, self._handler)
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        if self.signum is None:
+            self.signum = signum
+
+    @property
+    def stopped(self) -> bool:
+        return self.signum is not None
+
+    def fileno(self) -> int:
+        return self._r
+
+    def drain(self) -> None:
+        try:
+            while os.read(self._r, 512):
+                pass
+        except BlockingIOError:
+            pass
+
+
+class ParentWatch:
+    """True from :meth:`orphaned` once the process that started this one is gone."""
+
+    def __init__(self) -> None:
+        self._ppid = os.getppid()
+        self._next = 0.0
+
+    def orphaned(self, every_s: float = 0.5) -> bool:
+        now = time.monotonic()
+        if now < self._next:
+            return False
+        self._next = now + every_s
+        return os.getppid() != self._ppid
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: ParentWatch still applies
+        pass
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os._exit(1)
+
+
+def spawn(argv: Sequence[str], *, stderr_path: str | os.PathLike[str],
+          cwd: str | None = None) -> subprocess.Popen:
+    """Start ``argv`` in its own process group, stdout a pipe (its :class:`JsonLines`),
+    stderr into ``stderr_path``; it gets SIGTERM if this process dies."""
+    me = os.getpid()
+    err = open(stderr_path, "wb")
+    try:
+        return subprocess.Popen(
+            list(argv), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=err,
+            cwd=cwd, start_new_session=True, preexec_fn=lambda: _die_with_parent(me),
+            close_fds=True)
+    finally:
+        err.close()
+
+
+def alive(proc: subprocess.Popen) -> bool:
+    return proc.poll() is None
+
+
+def stop(proc: subprocess.Popen, timeout_s: float = 5.0) -> int:
+    """Stop a child started by :func:`spawn` and its group: SIGTERM, then SIGKILL after
+    ``timeout_s``. Returns its exit code (negative: the signal that ended it)."""
+    if proc.poll() is None:
+        _signal_group(proc, signal.SIGTERM)
+        try:
+            proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            _signal_group(proc, signal.SIGKILL)
+            proc.wait()
+    else:  # the leader is gone; make sure nothing of its group is left
+        _signal_group(proc, signal.SIGKILL)
+    if proc.stdout is not None:
+        proc.stdout.close()
+    return proc.returncode
+
+
+def _signal_group(proc: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(proc.pid, sig)  # the child leads its own group (start_new_session)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+class JsonLines:
+    """Writes one JSON object per line to a stream (stdout), at most every ``every_s``
+    for :meth:`maybe`; :meth:`now` writes at once."""
+
+    def __init__(self, stream: IO[str] | None = None, every_s: float = 0.25) -> None:
+        self.stream = stream if stream is not None else sys.stdout
+        self.every_s = every_s
+        self._next = 0.0
+
+    def now(self, **fields: Any) -> None:
+        try:
+            self.stream.write(json.dumps(fields) + "\n")
+            self.stream.flush()
+        except (BrokenPipeError, ValueError):  # parent gone or closed the pipe
+            pass
+
+    def maybe(self, **fields: Any) -> None:
+        t = time.monotonic()
+        if t >= self._next:
+            self._next = t + self.every_s
+            self.now(**fields)

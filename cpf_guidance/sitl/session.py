@@ -1,0 +1,374 @@
+"""The SITL session (``cpf sitl``): stand-ins and companions as OS processes over MAVLink/UDP.
+
+1. Ports: every ``aircraft[].link`` port left ``null`` is given a free UDP port on loopback
+   (never assumed); the mission with the ports filled in is written to
+   ``DIR/session_mission.yaml``, and that file is what every child loads.
+2. Children (``sys.executable -m cpf_guidance ...``, each in its own process group, each
+   killed by the kernel if the session dies): one ``cpf vehicle`` hosting every stand-in,
+   started first and waited for (it binds its ports), then one ``cpf companion`` per
+   aircraft. Lockstep by default (``--realtime``: the wall clock). Their stderr goes to
+   ``DIR/logs/<name>.stderr``; their stdout carries one-line JSON reports (progress).
+3. Supervision: a progress line on stderr (simulated time, real-time factor, events); the
+   session ends when the vehicle process finishes (completed, or an aircraft failed), or on
+   Ctrl-C / SIGTERM (INTERRUPTED), a child exiting early (CHILD_DIED), or ``timeout_s`` of
+   wall time (TIMEOUT). Every child is then stopped: SIGTERM to its group, SIGKILL after a
+   grace period; an ``atexit`` hook does the same if anything escapes.
+4. The run folder: the in-process :class:`~cpf_guidance.runfolder.TeamLog` is rebuilt from
+   what the processes logged (truth per frame from the vehicle process, AgentStatus per
+   frame and counters and events from each companion) and goes through the same
+   :func:`~cpf_guidance.runfolder.summarize` and :func:`write_run_folder` as ``cpf simulate``,
+   with ``transport: "udp"``. ``DIR/tlogs/`` holds ``autopilot_<id>.tlog`` (every frame
+   of each autopilot link, both ways, as the stand-in saw it) and ``coord_<id>.tlog`` (each
+   companion's coordination traffic, both ways), stamped with simulated time.
+"""
+
+from __future__ import annotations
+
+import atexit
+import json
+import math
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import yaml
+
+from cpf_guidance.core.types import seconds
+from cpf_guidance.link.udp import find_free_udp_ports
+from cpf_guidance.mission import Mission, parse_mission
+from cpf_guidance.runfolder import RunOutcome, TeamLog, summarize, write_run_folder
+from cpf_guidance.runtime import alive, spawn, stop
+from cpf_guidance.sitl import records as R
+
+__all__ = ["SessionOptions", "run_session", "assign_ports", "build_team_log"]
+
+_LIVE: list[subprocess.Popen] = []
+
+
+def _stop_all_atexit() -> None:
+    for p in list(_LIVE):
+        stop(p, timeout_s=2.0)
+    _LIVE.clear()
+
+
+atexit.register(_stop_all_atexit)
+
+
+@dataclass(frozen=True)
+class SessionOptions:
+    mission: Mission
+    out: Path
+    model: str | None = None  # default: mission.model.default
+    realtime: bool = False
+    plots: bool = True
+    progress: bool = False
+    timeout_s: float | None = None  # wall-time limit of the whole session
+    gcs: tuple[str, ...] = ()
+    pilot: tuple[str, ...] = ()  # ID:T_S:MODE, passed to cpf vehicle
+    host: str = "127.0.0.1"
+    stop_grace_s: float = 5.0
+    start_timeout_s: float = 60.0
+
+
+def assign_ports(mission: Mission, host: str = "127.0.0.1") -> Mission:
+    """The mission with every unset link port given a free UDP port on ``host``."""
+    need = sum((a.link.autopilot_port is None) + (a.link.coordination_port is None)
+               for a in mission.aircraft)
+    taken = {a.link.autopilot_port for a in mission.aircraft} | {
+        a.link.coordination_port for a in mission.aircraft}
+    free = [p for p in find_free_udp_ports(need + len(taken), host) if p not in taken][:need]
+    data = mission.model_dump(mode="json")
+    for a in data["aircraft"]:
+        link = a.setdefault("link", {})
+        if link.get("autopilot_port") is None:
+            link["autopilot_port"] = free.pop()
+        if link.get("coordination_port") is None:
+            link["coordination_port"] = free.pop()
+    return parse_mission(data, "session mission")
+
+
+class _Child:
+    def __init__(self, name: str, argv: list[str], logs: Path) -> None:
+        self.name = name
+        self.argv = argv
+        self.stderr_path = logs / f"{name}.stderr"
+        self.proc = spawn(argv, stderr_path=self.stderr_path)
+        _LIVE.append(self.proc)
+        self._buf = b""
+        self.last: dict[str, Any] = {}
+        self.reports: list[dict[str, Any]] = []
+
+    def fileno(self) -> int:
+        assert self.proc.stdout is not None
+        return self.proc.stdout.fileno()
+
+    def read(self) -> None:
+        """Take the JSON lines waiting on the child's stdout (non-blocking)."""
+        try:
+            chunk = os.read(self.fileno(), 65536)
+        except (BlockingIOError, ValueError, OSError):
+            return
+        if not chunk:
+            return
+        self._buf += chunk
+        *lines, self._buf = self._buf.split(b"\n")
+        for line in lines:
+            try:
+                d = json.loads(line)
+            except ValueError:
+                continue
+            self.last.update(d)
+            if "ready" in d or "done" in d:
+                self.reports.append(d)
+
+    @property
+    def running(self) -> bool:
+        return alive(self.proc)
+
+    def stderr_tail(self, n: int = 6) -> str:
+        try:
+            lines = self.stderr_path.read_text(errors="replace").strip().splitlines()
+        except OSError:
+            return ""
+        return " | ".join(lines[-n:])
+
+    def stop(self, grace_s: float) -> int:
+        code = stop(self.proc, grace_s)
+        if self.proc in _LIVE:
+            _LIVE.remove(self.proc)
+        return code
+
+
+class _Interrupted(Exception):
+    pass
+
+
+def _raise_interrupted(signum, frame):  # SIGTERM to the session: as Ctrl-C
+    raise _Interrupted(signum)
+
+
+def run_session(opts: SessionOptions) -> dict[str, Any]:
+    """Run one SITL session and write its run folder; returns the summary."""
+    out = Path(opts.out)
+    logs, tlogs = out / "logs", out / "tlogs"
+    for d in (out, logs, tlogs):
+        d.mkdir(parents=True, exist_ok=True)
+    for stale in list(logs.glob("*.rec")) + list(logs.glob("*.json")):
+        stale.unlink()
+    model = opts.model or opts.mission.model.default
+    mission = assign_ports(opts.mission, opts.host)
+    session_mission = out / "session_mission.yaml"
+    session_mission.write_text(yaml.safe_dump(mission.model_dump(mode="json"), sort_keys=False))
+    wall0 = time.perf_counter()
+    py = [sys.executable, "-m", "cpf_guidance"]
+    vehicle_argv = [*py, "vehicle", str(session_mission), "--model", model,
+                    "--realtime" if opts.realtime else "--lockstep", "--host", opts.host,
+                    "--log-dir", str(logs), "--tlog-dir", str(tlogs), "--report-json"]
+    for g in opts.gcs:
+        vehicle_argv += ["--gcs", g]
+    for p in opts.pilot:
+        vehicle_argv += ["--pilot", p]
+    children: list[_Child] = []
+    outcome, reason = RunOutcome.COMPLETED, ""
+    old_term = signal.signal(signal.SIGTERM, _raise_interrupted)
+    vehicle: _Child | None = None
+    try:
+        try:
+            vehicle = _Child("vehicle", vehicle_argv, logs)
+            children.append(vehicle)
+            outcome, reason = _wait_ready(vehicle, opts.start_timeout_s)
+            if outcome is RunOutcome.COMPLETED:
+                for a in mission.aircraft:
+                    argv = [*py, "companion", "--mission", str(session_mission), "--aircraft",
+                            str(a.id), "--autopilot",
+                            f"udpout://{opts.host}:{a.link.autopilot_port}",
+                            "--log-dir", str(logs), "--tlog-dir", str(tlogs),
+                            "--no-autopilot-tlog", "--report-json"]
+                    if not opts.realtime:
+                        argv.append("--lockstep")
+                    children.append(_Child(f"companion_{a.id}", argv, logs))
+                outcome, reason = _supervise(vehicle, children, mission, opts, wall0)
+        except (KeyboardInterrupt, _Interrupted):
+            outcome, reason = RunOutcome.INTERRUPTED, "interrupted (Ctrl-C or SIGTERM)"
+        finally:
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # let the clean-up finish
+            try:
+                codes = _stop_children(children, opts.stop_grace_s)
+            finally:
+                signal.signal(signal.SIGINT, previous)
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
+    if opts.progress:
+        sys.stderr.write("\n")
+    wall_s = time.perf_counter() - wall0
+    return _write_results(out, mission, model, opts, outcome, reason, wall_s, codes)
+
+
+def _wait_ready(vehicle: _Child, timeout_s: float) -> tuple[RunOutcome, str]:
+    deadline = time.monotonic() + timeout_s
+    while not vehicle.last.get("ready"):
+        if not vehicle.running:
+            vehicle.read()
+            if vehicle.last.get("ready"):
+                break
+            return RunOutcome.CHILD_DIED, (f"vehicle process exited with code "
+                                           f"{vehicle.proc.returncode} before it was ready: "
+                                           f"{vehicle.stderr_tail()}")
+        if time.monotonic() > deadline:
+            return RunOutcome.TIMEOUT, f"vehicle process not ready within {timeout_s:g} s"
+        select.select([vehicle], [], [], 0.1)
+        vehicle.read()
+    return RunOutcome.COMPLETED, ""
+
+
+def _supervise(vehicle: _Child, children: list[_Child], mission: Mission,
+               opts: SessionOptions, wall0: float) -> tuple[RunOutcome, str]:
+    duration_s = mission.session.duration_s
+    last_line = 0.0
+    while True:
+        ready, _, _ = select.select([c for c in children if c.proc.stdout is not None], [], [],
+                                    0.1)
+        for c in ready:
+            c.read()
+        if "done" in vehicle.last or not vehicle.running:
+            vehicle.read()
+            return _vehicle_outcome(vehicle)
+        for c in children:
+            if c is not vehicle and not c.running:
+                c.read()
+                return RunOutcome.CHILD_DIED, (f"{c.name} exited with code "
+                                               f"{c.proc.returncode}: {c.stderr_tail()}")
+        now = time.perf_counter()
+        if opts.timeout_s is not None and now - wall0 > opts.timeout_s:
+            return RunOutcome.TIMEOUT, f"session wall-time limit of {opts.timeout_s:g} s"
+        if opts.progress and now - last_line > 0.2:
+            last_line = now
+            _progress(vehicle, children, duration_s)
+
+
+def _vehicle_outcome(vehicle: _Child) -> tuple[RunOutcome, str]:
+    done = vehicle.last.get("done")
+    if done is None:
+        try:
+            vehicle.proc.wait(2.0)
+        except subprocess.TimeoutExpired:
+            pass
+        vehicle.read()
+        done = vehicle.last.get("done")
+    if done is None:
+        return RunOutcome.CHILD_DIED, (f"vehicle process exited with code "
+                                       f"{vehicle.proc.returncode}: {vehicle.stderr_tail()}")
+    return RunOutcome(done), ""
+
+
+def _progress(vehicle: _Child, children: list[_Child], duration_s: float) -> None:
+    t = seconds(int(vehicle.last.get("t_us", 0)))
+    wall = float(vehicle.last.get("wall_s", 0.0))
+    rtf = t / wall if wall > 0 else 0.0
+    events = sum(int(c.last.get("events", 0)) for c in children if c is not vehicle)
+    sys.stderr.write(f"\rsitl: t = {t:7.2f} / {duration_s:g} s  {rtf:6.1f}× real time  "
+                     f"events {events}   ")
+    sys.stderr.flush()
+
+
+def _stop_children(children: Sequence[_Child], grace_s: float) -> dict[str, int]:
+    """Companions first (they write their results on SIGTERM), then the vehicle."""
+    codes: dict[str, int] = {}
+    for c in sorted(children, key=lambda c: c.name == "vehicle"):
+        if c.running:
+            try:
+                os.killpg(c.proc.pid, signal.SIGTERM)
+            except (ProcessLookupError, PermissionError):
+                pass
+    for c in children:
+        codes[c.name] = c.stop(grace_s)
+    return codes
+
+
+# --------------------------------------------------------------------------- the run folder
+def build_team_log(mission: Mission, logs: Path) -> tuple[TeamLog, dict[str, Any]]:
+    """The TeamLog of a session from its processes' logs, and what was missing."""
+    log = TeamLog(mission)
+    missing: dict[str, Any] = {}
+    for a in mission.aircraft:
+        aid = a.id
+        truth_path = logs / f"truth_{aid}.rec"
+        statuses: dict[int, Any] = {}
+        sp = logs / f"status_{aid}.rec"
+        if sp.exists():
+            _, srows = R.read_records(sp)
+            for row in srows:
+                statuses[int(row[0])] = R.status_from_row(row)
+        else:
+            missing[f"status_{aid}"] = "no status records"
+        if truth_path.exists():
+            header, rows = R.read_records(truth_path)
+            cols = header["columns"][2:]
+            for row in rows:
+                t_us = int(row[0])
+                truth = {c: float(v) for c, v in zip(cols, row[2:], strict=True)}
+                log.add(aid, seconds(t_us), truth, statuses.get(t_us), float(row[1]))
+        else:
+            missing[f"truth_{aid}"] = "no truth records"
+        res = R.read_json(logs / f"companion_{aid}.json")
+        if res is None:
+            missing[f"companion_{aid}"] = "no result (process killed?)"
+            continue
+        log.totals[aid] = R.totals_from_json(res["totals"])
+        log.events[aid] = R.events_from_json(res["events"])
+        link = res.get("coordination_link", {})
+        by_reason = link.get("rejects", {})
+        if by_reason:  # rejected on the wire, before the coordinator saw them
+            tot = log.totals[aid]
+            for k, n in by_reason.items():
+                tot.rejected_by_reason[f"link_{k}"] = tot.rejected_by_reason.get(
+                    f"link_{k}", 0) + n
+            tot.messages_rejected += sum(by_reason.values())
+    return log, missing
+
+
+def _write_results(out: Path, mission: Mission, model: str, opts: SessionOptions,
+                   outcome: RunOutcome, reason: str, wall_s: float,
+                   codes: dict[str, int]) -> dict[str, Any]:
+    logs = out / "logs"
+    log, missing = build_team_log(mission, logs)
+    vres = R.read_json(logs / "vehicle.json") or {}
+    if outcome is RunOutcome.COMPLETED and vres.get("outcome") not in (None, "completed"):
+        outcome = RunOutcome(vres["outcome"])
+    if not reason:
+        reason = vres.get("reason", "")
+    companions = {}
+    for a in mission.aircraft:
+        r = R.read_json(logs / f"companion_{a.id}.json")
+        if r is not None:
+            companions[str(a.id)] = {k: r[k] for k in ("stopped_by", "state", "companion",
+                                                        "autopilot_link", "coordination_link")}
+    loop = float(vres.get("loop_wall_s", 0.0))
+    frames = int(vres.get("frames", 0))
+    sim_s = frames * mission.frame_us / 1e6
+    session = {
+        "lockstep": not opts.realtime,
+        "loop_wall_s": loop,
+        "loop_real_time_factor": sim_s / loop if loop > 0 else math.nan,
+        "frames": frames,
+        "exit_codes": codes,
+        "ports": {str(a.id): {"autopilot": a.link.autopilot_port,
+                              "coordination": a.link.coordination_port}
+                  for a in mission.aircraft},
+        "tlogs": sorted(p.name for p in (out / "tlogs").glob("*.tlog")),
+        "missing": missing,
+        "vehicle": vres.get("aircraft", {}),
+        "companions": companions,
+        "late_coordination": sum(c["coordination_link"].get("late", 0)
+                                 for c in companions.values()),
+    }
+    summary = summarize(log, model=model, transport="udp", wall_s=wall_s, outcome=outcome,
+                        reason=reason, extra={"road": "autopilot", "session": session})
+    write_run_folder(out, log, summary, plots=opts.plots)
+    return summary

@@ -1,0 +1,404 @@
+"""The autopilot stand-ins' process (``cpf vehicle``): simulated aircraft behind MAVLink/UDP.
+
+One process hosts the stand-ins of the aircraft it is given (default: all of the mission),
+each a :class:`~cpf_guidance.sim.standin.StandIn` (vehicle, autopilot estimation errors,
+ArduPlane-like endpoint) with its own UDP socket on ``aircraft[].link.autopilot_port`` and
+its own system id (the aircraft id). Vehicles come from
+:data:`~cpf_guidance.simulate.VEHICLE_FACTORIES` (unicycle, JSBSim), whatever they are.
+
+Who is talked to, per aircraft:
+- the companion: the address its messages (system id = the aircraft id, any component but
+  the autopilot's) come from; only its commands are obeyed (the endpoint's rule);
+- mirrors: fixed outputs given with ``--gcs URL`` (like ArduPilot's ``--out``/SERIALn UDP
+  client), and any other peer that sends this port a HEARTBEAT (like ArduPilot answering a
+  GCS). They get the same datagrams as the companion; what they send is counted, never
+  obeyed, and never changes a lockstep run.
+
+Lockstep (:mod:`cpf_guidance.link.lockstep`): wait for every companion's START, hand each
+start-up batch to its endpoint at t = 0, then per frame: telemetry out, wait for every ack,
+apply the commands, log, advance. Real time: at each frame tick of the wall clock, apply
+what arrived since the last tick (holding the last command, so the 3 s lapse to loiter
+works as on ArduPlane), send replies and the telemetry due, advance the physics to the next
+tick, sleep until it.
+
+Scripted pilot (``--pilot ID:T_S:MODE``): the mode of aircraft ID is switched at the first
+frame at or after T_S, before its telemetry, as a pilot's switch would.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+from cpf_guidance.core.types import seconds
+from cpf_guidance.link import cpfmav
+from cpf_guidance.link.arduplane import PlaneMode
+from cpf_guidance.link.codec import LinkCodec
+from cpf_guidance.link.lockstep import START, is_lockstep_ack
+from cpf_guidance.link.udp import Address, DatagramSocket, TlogWriter, parse_url
+from cpf_guidance.mission import Mission
+from cpf_guidance.runfolder import RunOutcome
+from cpf_guidance.runtime import JsonLines, ParentWatch, StopSignals
+from cpf_guidance.sim.standin import StandIn, build_standin
+
+__all__ = ["PilotAction", "parse_pilot", "VehicleOptions", "VehicleWorld", "run_vehicle"]
+
+_OUTCOMES = {o.value: o for o in RunOutcome}
+_MAX_LEARNED_PEERS = 4
+
+
+@dataclass(frozen=True, slots=True)
+class PilotAction:
+    aircraft_id: int
+    t_us: int
+    mode: PlaneMode
+
+
+def parse_pilot(text: str) -> PilotAction:
+    """``ID:T_S:MODE`` (MODE an ArduPlane mode name or number), e.g. ``1:2.5:FBWA``."""
+    try:
+        aid, t_s, mode = text.split(":")
+        pm = PlaneMode(int(mode)) if mode.isdigit() else PlaneMode[mode.upper()]
+        return PilotAction(int(aid), int(round(float(t_s) * 1e6)), pm)
+    except (ValueError, KeyError):
+        raise ValueError(f"--pilot {text!r}: expected ID:T_S:MODE, e.g. 1:2.5:FBWA") from None
+
+
+@dataclass(frozen=True)
+class VehicleOptions:
+    mission: Mission
+    model: str
+    aircraft: tuple[int, ...] = ()  # empty: all
+    lockstep: bool = True
+    host: str = "127.0.0.1"
+    gcs: tuple[str, ...] = ()  # udpout URLs every aircraft also streams to
+    pilot: tuple[PilotAction, ...] = ()
+    log_dir: Path | None = None
+    tlog_dir: Path | None = None
+    report_json: bool = False
+    start_timeout_s: float = 60.0
+    lockstep_timeout_s: float = 10.0
+
+
+@dataclass
+class Hosted:
+    """One aircraft of the world: its stand-in and its MAVLink face."""
+
+    aid: int
+    standin: StandIn
+    sock: DatagramSocket
+    codec: LinkCodec
+    mirrors: list[Address]
+    tlog: TlogWriter | None = None
+    companion: Address | None = None
+    inbound: list = field(default_factory=list)  # companion messages not yet applied
+    replies: list = field(default_factory=list)  # to send ahead of the next telemetry
+    started: bool = False
+    acked_us: int = -1
+    from_others: Counter = field(default_factory=Counter)
+    start_retries: int = 0
+    stale_acks: int = 0
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+
+class VehicleWorld:
+    """The stand-ins of one ``cpf vehicle`` process (see the module docstring)."""
+
+    def __init__(self, opts: VehicleOptions) -> None:
+        from cpf_guidance.simulate import VEHICLE_FACTORIES
+
+        m = opts.mission
+        self.opts = opts
+        ids = tuple(sorted(opts.aircraft or m.ids))
+        unknown = set(ids) - set(m.ids)
+        if unknown:
+            raise ValueError(f"aircraft {sorted(unknown)} are not in the mission")
+        missing = [i for i in ids if m.aircraft_by_id(i).link.autopilot_port is None]
+        if missing:
+            raise ValueError(f"aircraft {missing}: link.autopilot_port is not set in the "
+                             f"mission (cpf sitl fills it in its session mission)")
+        sub = m if ids == tuple(sorted(m.ids)) else m.model_copy(
+            update={"aircraft": [a for a in m.aircraft if a.id in ids]})
+        vehicles = VEHICLE_FACTORIES[opts.model](sub)
+        mirrors = [parse_url(u) for u in opts.gcs]
+        for u in mirrors:
+            if u.scheme.value != "udpout":
+                raise ValueError(f"--gcs {u}: a GCS output is a udpout URL")
+        self.frame_us = m.frame_us
+        self.n_frames = int(round(m.session.duration_s * 1_000_000 / self.frame_us))
+        self.hosted: dict[int, Hosted] = {}
+        for aid in ids:
+            port = m.aircraft_by_id(aid).link.autopilot_port
+            sock = DatagramSocket.bind((opts.host, port), rcvbuf=1 << 20)
+            tlog = TlogWriter(opts.tlog_dir / f"autopilot_{aid}.tlog") if opts.tlog_dir else None
+            self.hosted[aid] = Hosted(aid, build_standin(m, aid, vehicles[aid]), sock,
+                                      LinkCodec(aid, 1), [u.address for u in mirrors], tlog)
+        self.pilot = sorted(opts.pilot, key=lambda p: p.t_us)
+        self.truth_rec: dict = {}
+        self.frames_done = 0
+        self.outcome, self.reason = RunOutcome.COMPLETED, ""
+        self.loop_wall_s = 0.0
+        self.overruns = 0
+
+    # ------------------------------------------------------------------ I/O
+    def _send(self, h: Hosted, t_us: int, msgs: list) -> None:
+        if not msgs:
+            return
+        frames = [h.codec.encode(m) for m in msgs]
+        if h.tlog is not None:
+            for f in frames:
+                h.tlog.write(t_us, f)
+        data = b"".join(frames)
+        if h.companion is not None:
+            h.sock.sendto(data, h.companion)
+        for addr in h.mirrors:
+            h.sock.sendto(data, addr)
+
+    def _receive(self, h: Hosted, t_us: int) -> None:
+        """Sort what waits on ``h``'s socket: companion messages, acks, other peers.
+
+        Lockstep works per datagram: one that ends with a START ack is the start-up batch
+        (taken once; a retry is dropped), one that ends with the ack of the current frame
+        holds that frame's commands; one with a stale ack is dropped. A datagram without a
+        lockstep ack (a companion that is not in lockstep) is taken as it comes.
+        """
+        aid = h.aid
+        lockstep = self.opts.lockstep
+        while (item := h.sock.recv()) is not None:
+            data, addr = item
+            mine = []
+            for m in h.codec.decode_datagram(data).messages:
+                if h.tlog is not None:
+                    h.tlog.write(max(t_us, 0), bytes(m.get_msgbuf()))
+                if m.get_srcSystem() != aid or m.get_srcComponent() == 1:
+                    h.from_others[m.get_type()] += 1
+                    if (m.get_msgId() == cpfmav.MAVLINK_MSG_ID_HEARTBEAT and addr not in h.mirrors
+                            and addr != h.companion and len(h.mirrors) < _MAX_LEARNED_PEERS):
+                        h.mirrors.append(addr)  # a GCS said hello: stream to it too
+                    continue
+                mine.append(m)
+            if not mine:
+                continue
+            h.companion = addr
+            last = mine[-1]
+            if not is_lockstep_ack(last):
+                h.inbound.extend(mine)
+                continue
+            body = mine[:-1]
+            if not lockstep:
+                h.inbound.extend(m for m in body if not is_lockstep_ack(m))
+            elif last.flags & START:
+                if h.started:
+                    h.start_retries += 1
+                else:
+                    h.started = True
+                    h.inbound.extend(body)
+            elif last.time_usec == t_us and h.acked_us != t_us:
+                h.acked_us = t_us
+                h.inbound.extend(body)
+            else:
+                h.stale_acks += 1
+
+    def _wait(self, signals: StopSignals, done, timeout_s: float, t_us: int,
+              what: str) -> bool:
+        """Receive until ``done()``; False (outcome set) on a signal, orphaning or timeout."""
+        parent = ParentWatch()
+        deadline = time.monotonic() + timeout_s
+        socks = list(self.hosted.values())
+        while not done():
+            left = deadline - time.monotonic()
+            if left <= 0:
+                late = [h.aid for h in socks if not self._is_done(h, t_us)]
+                self.outcome = RunOutcome.TIMEOUT
+                self.reason = f"aircraft {late}: no {what} within {timeout_s:g} s"
+                return False
+            ready, _, _ = select.select([*socks, signals], [], [], min(left, 0.25))
+            if signals.stopped or parent.orphaned():
+                self.outcome = RunOutcome.INTERRUPTED
+                self.reason = "stopped by a signal" if signals.stopped else "parent died"
+                return False
+            for h in ready:
+                if h is not signals:
+                    self._receive(h, t_us)
+        return True
+
+    @staticmethod
+    def _is_done(h: Hosted, t_us: int) -> bool:
+        return h.started if t_us < 0 else h.acked_us == t_us
+
+    # ------------------------------------------------------------------ per frame
+    def _pilot(self, t_us: int) -> None:
+        while self.pilot and self.pilot[0].t_us <= t_us:
+            p = self.pilot.pop(0)
+            h = self.hosted.get(p.aircraft_id)
+            if h is not None:
+                h.standin.set_mode(p.mode, t_us)
+
+    def _log_and_advance(self, t_us: int) -> bool:
+        """Log every aircraft's frame, advance them; False (outcome set) if one failed."""
+        failed = None
+        for h in self.hosted.values():
+            self._record(h, t_us)
+        for h in self.hosted.values():
+            h.standin.advance(self.frame_us)
+            why = h.standin.vehicle.outcome()
+            if why is not None and failed is None:
+                failed = (h.aid, why)
+        self.frames_done += 1
+        if failed is not None:
+            self.outcome = _OUTCOMES.get(failed[1], RunOutcome.NUMERICAL_FAILURE)
+            self.reason = (f"aircraft {failed[0]}: {failed[1]} at t = "
+                           f"{seconds(t_us + self.frame_us):.2f} s")
+            return False
+        return True
+
+    def _record(self, h: Hosted, t_us: int) -> None:
+        if self.opts.log_dir is None:
+            return
+        truth = h.standin.vehicle.truth()
+        rec = self.truth_rec.get(h.aid)
+        if rec is None:
+            from cpf_guidance.sitl.records import RecordWriter
+            rec = self.truth_rec[h.aid] = RecordWriter(
+                self.opts.log_dir / f"truth_{h.aid}.rec", ["t_us", "altitude_cmd_m", *truth],
+                {"aircraft": h.aid})
+        cmd = h.standin.last_command
+        alt = cmd.altitude_m if cmd is not None else math.nan
+        rec.write([float(t_us), alt, *(truth.get(c, math.nan) for c in rec.columns[2:])])
+
+    # ------------------------------------------------------------------ loops
+    def run_lockstep(self, signals: StopSignals, report: JsonLines | None) -> None:
+        hosted = list(self.hosted.values())
+        if not self._wait(signals, lambda: all(h.started for h in hosted),
+                          self.opts.start_timeout_s, -1, "companion start (CPF_LOCKSTEP_ACK)"):
+            return
+        for h in hosted:  # the start-up batches, at t = 0 (as the in-process road does)
+            h.replies = h.standin.command(0, h.inbound)
+            h.inbound = []
+        wall0 = time.perf_counter()
+        frame = self.frame_us
+        try:
+            for k in range(self.n_frames):
+                t_us = k * frame
+                self._pilot(t_us)
+                for h in hosted:
+                    self._send(h, t_us, h.replies + h.standin.telemetry(t_us))
+                    h.replies = []
+                if not self._wait(signals, lambda: all(h.acked_us == t_us for h in hosted),
+                                  self.opts.lockstep_timeout_s, t_us,
+                                  f"lockstep ack for t = {seconds(t_us):g} s"):
+                    return
+                for h in hosted:
+                    h.replies = h.standin.command(t_us, h.inbound)
+                    h.inbound = []
+                if not self._log_and_advance(t_us):
+                    return
+                if report is not None:
+                    report.maybe(frame=k + 1, t_us=t_us + frame,
+                                 wall_s=time.perf_counter() - wall0)
+        finally:
+            self.loop_wall_s = time.perf_counter() - wall0
+
+    def run_realtime(self, signals: StopSignals, report: JsonLines | None) -> None:
+        hosted = list(self.hosted.values())
+        parent = ParentWatch()
+        frame = self.frame_us
+        wall0 = time.perf_counter()
+        try:
+            for k in range(self.n_frames):
+                t_us = k * frame
+                self._pilot(t_us)
+                for h in hosted:
+                    self._receive(h, t_us)
+                    out = h.standin.command(t_us, h.inbound)  # replies + telemetry due
+                    h.inbound = []
+                    self._send(h, t_us, out)
+                if not self._log_and_advance(t_us):
+                    return
+                if report is not None:
+                    report.maybe(frame=k + 1, t_us=t_us + frame,
+                                 wall_s=time.perf_counter() - wall0)
+                tick = wall0 + seconds(t_us + frame)
+                while True:
+                    left = tick - time.perf_counter()
+                    if left <= 0:
+                        if left < -seconds(frame):
+                            self.overruns += 1
+                        break
+                    ready, _, _ = select.select([*hosted, signals], [], [], left)
+                    if signals.stopped or parent.orphaned():
+                        self.outcome = RunOutcome.INTERRUPTED
+                        self.reason = "stopped by a signal" if signals.stopped else "parent died"
+                        return
+                    for h in ready:
+                        if h is not signals:
+                            self._receive(h, t_us + frame)
+        finally:
+            self.loop_wall_s = time.perf_counter() - wall0
+
+    # ------------------------------------------------------------------ results
+    def result(self) -> dict:
+        out = {
+            "outcome": self.outcome.value, "reason": self.reason, "model": self.opts.model,
+            "lockstep": self.opts.lockstep, "frames": self.frames_done,
+            "frames_planned": self.n_frames, "frame_us": self.frame_us,
+            "loop_wall_s": self.loop_wall_s, "overruns": self.overruns, "aircraft": {},
+        }
+        for h in self.hosted.values():
+            c = h.standin.endpoint.counters
+            out["aircraft"][str(h.aid)] = {
+                "port": h.sock.local_address[1],
+                "mode": h.standin.mode.name,
+                "mirrors": [list(a) for a in h.mirrors],
+                "attitude_targets": c.attitude_targets,
+                "ignored_outside_guided": c.ignored_outside_guided,
+                "commands": {f"{cmd}:{int(res)}": n for (cmd, res), n in sorted(c.commands.items())},
+                "ignored_sender": dict(c.ignored_sender), "unhandled": dict(c.unhandled),
+                "from_others": dict(h.from_others), "start_retries": h.start_retries,
+                "stale_acks": h.stale_acks,
+                "link_rejects": {r.value: n for r, n in h.codec.counters.rejects.items()},
+            }
+        return out
+
+    def close(self) -> None:
+        for r in self.truth_rec.values():
+            r.close()
+        for h in self.hosted.values():
+            if h.tlog is not None:
+                h.tlog.close()
+            h.sock.close()
+
+
+def run_vehicle(opts: VehicleOptions) -> int:
+    """Run the world until its duration, a failure or a signal; write ``vehicle.json``."""
+    from cpf_guidance.sitl.records import write_json
+
+    signals = StopSignals()
+    report = JsonLines() if opts.report_json else None
+    world = VehicleWorld(opts)
+    try:
+        ports = {h.aid: h.sock.local_address[1] for h in world.hosted.values()}
+        if report is not None:
+            report.now(ready=True, ports=ports)
+        if opts.lockstep:
+            world.run_lockstep(signals, report)
+        else:
+            world.run_realtime(signals, report)
+    finally:
+        if opts.log_dir is not None:
+            write_json(opts.log_dir / "vehicle.json", world.result())
+        world.close()
+    if report is not None:
+        report.now(done=world.outcome.value, frames=world.frames_done)
+    return 0
+
+
+def vehicle_ids(mission: Mission, ids: Sequence[int]) -> tuple[int, ...]:
+    return tuple(sorted(ids)) if ids else tuple(sorted(mission.ids))
