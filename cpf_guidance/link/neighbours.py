@@ -46,7 +46,7 @@ class NeighbourLink:
     neighbours : aircraft id → the address its companion listens on.
     component_id : this companion's MAVLink component id.
     lockstep : apply the lockstep hold-back rule in :meth:`drain`.
-    tlog : log every frame sent and every frame received (with the caller's time).
+    tlog : log every frame sent (when sent) and every message accepted (when drained).
     max_pending : received messages kept between drains; the oldest go first (counted).
     """
 
@@ -61,7 +61,7 @@ class NeighbourLink:
         self.lockstep = lockstep
         self.tlog = tlog
         self.faults = faults
-        self._pending: deque[CoordMessage] = deque(maxlen=max_pending)
+        self._pending: deque = deque(maxlen=max_pending)  # (CoordMessage, MAVLink message)
         self._max_pending = max_pending
         self._last_drain_us: int | None = None
         self.sent = 0
@@ -104,8 +104,6 @@ class NeighbourLink:
         while (item := self.sock.recv()) is not None:
             data, _addr = item
             for m in codec.decode_datagram(data).messages:
-                if self.tlog is not None:
-                    self.tlog.write(t_us, bytes(m.get_msgbuf()))
                 if not is_coordination(m):
                     self.rejects["not_coordination"] += 1
                     continue
@@ -118,7 +116,7 @@ class NeighbourLink:
                 elif self._accept(outcome):
                     if len(self._pending) == self._max_pending:
                         self.overflow += 1
-                    self._pending.append(outcome)
+                    self._pending.append((outcome, m))
                     kept += 1
         self.received += kept
         return kept
@@ -130,21 +128,29 @@ class NeighbourLink:
         return True
 
     def drain(self, t_us: int) -> list[CoordMessage]:
-        """The inbox for the guidance step at ``t_us``, sorted by (stamp, sender)."""
+        """The inbox for the guidance step at ``t_us``, sorted by (stamp, sender).
+
+        What is handed over is written to the tlog now, at ``t_us`` (so a lockstep run's
+        coordination log is the same run after run).
+        """
         self.poll(t_us)
         if self.lockstep:
             ready, keep = [], deque(maxlen=self._max_pending)
-            for m in self._pending:
-                (ready if micros(m.stamp_s) < t_us else keep).append(m)
+            for item in self._pending:
+                (ready if micros(item[0].stamp_s) < t_us else keep).append(item)
             self._pending = keep
             if self._last_drain_us is not None:
-                self.late += sum(1 for m in ready if micros(m.stamp_s) < self._last_drain_us)
+                last = self._last_drain_us
+                self.late += sum(1 for c, _ in ready if micros(c.stamp_s) < last)
         else:
             ready = list(self._pending)
             self._pending.clear()
         self._last_drain_us = t_us
-        ready.sort(key=lambda m: (m.stamp_s, m.sender))  # stable: a sender's order kept
-        return ready
+        ready.sort(key=lambda item: (item[0].stamp_s, item[0].sender))  # stable
+        if self.tlog is not None:
+            for _, m in ready:
+                self.tlog.write(t_us, bytes(m.get_msgbuf()))
+        return [c for c, _ in ready]
 
     @property
     def rejected(self) -> int:

@@ -280,6 +280,12 @@ def _progress(vehicle: _Child, children: list[_Child], duration_s: float) -> Non
 def _stop_children(children: Sequence[_Child], grace_s: float) -> dict[str, int]:
     """Companions first (they write their results on SIGTERM), then the vehicle."""
     codes: dict[str, int] = {}
+    for c in children:  # a vehicle that has reported its end exits by itself
+        if c.name == "vehicle" and "done" in c.last and c.running:
+            try:
+                c.proc.wait(grace_s)
+            except subprocess.TimeoutExpired:
+                pass
     for c in sorted(children, key=lambda c: c.name == "vehicle"):
         if c.running:
             try:

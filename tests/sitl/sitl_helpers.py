@@ -1,0 +1,58 @@
+"""Helpers of the SITL tests: processes of a run folder, tlog reading."""
+
+from __future__ import annotations
+
+import os
+import struct
+import time
+from pathlib import Path
+
+from cpf_guidance.link.codec import LinkCodec
+
+ROOT = Path(__file__).resolve().parents[2]
+FIG3 = str(ROOT / "mission_configs" / "paper_fig3.yaml")
+
+
+def processes_mentioning(marker: str) -> list[tuple[int, str]]:
+    """(pid, command line) of every live process whose command line contains ``marker``."""
+    out = []
+    me = os.getpid()
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit() or int(d.name) == me:
+            continue
+        try:
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            state = (d / "stat").read_text().split(") ", 1)[1][0]
+        except OSError:
+            continue
+        if marker in cmd and state != "Z":
+            out.append((int(d.name), cmd))
+    return out
+
+
+def wait_no_processes(marker: str, timeout_s: float = 5.0) -> list[tuple[int, str]]:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        left = processes_mentioning(marker)
+        if not left or time.monotonic() > deadline:
+            return left
+        time.sleep(0.05)
+
+
+def read_tlog(path: Path) -> list[tuple[int, object]]:
+    """(stamp µs, decoded message) of every frame of a .tlog, with the project's dialect."""
+    data = path.read_bytes()
+    codec = LinkCodec(255, 0)
+    out, i = [], 0
+    while i + 8 < len(data):
+        (stamp,) = struct.unpack_from(">Q", data, i)
+        i += 8
+        marker = data[i]
+        if marker == 0xFD:
+            size = 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
+        else:
+            size = 8 + data[i + 1]
+        for m in codec.decode_datagram(data[i:i + size]).messages:
+            out.append((stamp, m))
+        i += size
+    return out
