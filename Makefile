@@ -11,6 +11,7 @@ OUT ?= runs/default
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(VENV)/bin/pip install --quiet --disable-pip-version-check -e '.[test]'
+	$(VENV)/bin/pip install --quiet --disable-pip-version-check --no-deps MAVProxy==1.8.75
 	touch $(STAMP)
 
 setup: $(STAMP)

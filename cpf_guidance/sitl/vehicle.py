@@ -148,18 +148,23 @@ class VehicleWorld:
         self.overruns = 0
 
     # ------------------------------------------------------------------ I/O
-    def _send(self, h: Hosted, t_us: int, msgs: list) -> None:
-        if not msgs:
+    def _send(self, h: Hosted, t_us: int, replies: list, telemetry: list) -> None:
+        """Replies and telemetry to the companion in one datagram; telemetry alone to the
+        mirrors (ArduPilot answers a command on the link it came from only)."""
+        if not replies and not telemetry:
             return
-        frames = [h.codec.encode(m) for m in msgs]
+        enc = h.codec.encode
+        rep = [enc(m) for m in replies]
+        tel = [enc(m) for m in telemetry]
         if h.tlog is not None:
-            for f in frames:
+            for f in rep + tel:
                 h.tlog.write(t_us, f)
-        data = b"".join(frames)
         if h.companion is not None:
-            h.sock.sendto(data, h.companion)
-        for addr in h.mirrors:
-            h.sock.sendto(data, addr)
+            h.sock.sendto(b"".join(rep + tel), h.companion)
+        if tel and h.mirrors:
+            data = b"".join(tel)
+            for addr in h.mirrors:
+                h.sock.sendto(data, addr)
 
     def _receive(self, h: Hosted, t_us: int) -> None:
         """Sort what waits on ``h``'s socket: companion messages, acks, other peers.
@@ -289,7 +294,7 @@ class VehicleWorld:
                 t_us = k * frame
                 self._pilot(t_us)
                 for h in hosted:
-                    self._send(h, t_us, h.replies + h.standin.telemetry(t_us))
+                    self._send(h, t_us, h.replies, h.standin.telemetry(t_us))
                     h.replies = []
                 if not self._wait(signals, lambda: all(h.acked_us == t_us for h in hosted),
                                   self.opts.lockstep_timeout_s, t_us,
@@ -317,9 +322,10 @@ class VehicleWorld:
                 self._pilot(t_us)
                 for h in hosted:
                     self._receive(h, t_us)
-                    out = h.standin.command(t_us, h.inbound)  # replies + telemetry due
+                    telemetry = h.standin.telemetry(t_us)
+                    replies = h.standin.command(t_us, h.inbound)  # what arrived since
                     h.inbound = []
-                    self._send(h, t_us, out)
+                    self._send(h, t_us, replies, telemetry)
                 if not self._log_and_advance(t_us):
                     return
                 if report is not None:
