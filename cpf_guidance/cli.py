@@ -139,7 +139,8 @@ def cmd_vehicle(args: argparse.Namespace) -> int:
             host=args.host, gcs=tuple(args.gcs or ()), pilot=pilot,
             log_dir=Path(args.log_dir) if args.log_dir else None,
             tlog_dir=Path(args.tlog_dir) if args.tlog_dir else None,
-            report_json=args.report_json, lockstep_timeout_s=args.lockstep_timeout)
+            report_json=args.report_json, lockstep_timeout_s=args.lockstep_timeout,
+            wait_for_companions=args.wait_companions)
     except (MissionError, ValueError) as exc:
         print(exc, file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -256,6 +257,8 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--log-dir", help="write truth records and vehicle.json here")
     v.add_argument("--tlog-dir", help="write autopilot_<id>.tlog here")
     v.add_argument("--lockstep-timeout", type=float, default=10.0, metavar="S")
+    v.add_argument("--wait-companions", action="store_true",
+                   help="real time: start the clock once every companion has spoken")
     v.add_argument("--report-json", action="store_true", help=argparse.SUPPRESS)
     v.set_defaults(func=cmd_vehicle)
 

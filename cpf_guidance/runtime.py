@@ -105,16 +105,17 @@ def alive(proc: subprocess.Popen) -> bool:
 
 def stop(proc: subprocess.Popen, timeout_s: float = 5.0) -> int:
     """Stop a child started by :func:`spawn` and its group: SIGTERM, then SIGKILL after
-    ``timeout_s``. Returns its exit code (negative: the signal that ended it)."""
+    ``timeout_s`` (0: SIGKILL at once). Returns its exit code (negative: the signal)."""
     if proc.poll() is None:
-        _signal_group(proc, signal.SIGTERM)
-        try:
-            proc.wait(timeout_s)
-        except subprocess.TimeoutExpired:
+        if timeout_s > 0:
+            _signal_group(proc, signal.SIGTERM)
+            try:
+                proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                pass
+        if proc.poll() is None:
             _signal_group(proc, signal.SIGKILL)
             proc.wait()
-    else:  # the leader is gone; make sure nothing of its group is left
-        _signal_group(proc, signal.SIGKILL)
     if proc.stdout is not None:
         proc.stdout.close()
     return proc.returncode

@@ -53,6 +53,7 @@ class RecordWriter:
         header = json.dumps({"columns": list(self.columns), **(meta or {})}).encode()
         self._f = open(self.path, "wb")
         self._f.write(_MAGIC + _LEN.pack(len(header)) + header)
+        self._f.flush()  # a process killed before its first flush still leaves a header
         self._flush_s = flush_s
         self._next_flush = time.monotonic() + flush_s
         self.rows = 0
@@ -74,11 +75,14 @@ class RecordWriter:
 def read_records(path: str | os.PathLike[str]) -> tuple[dict[str, Any], np.ndarray]:
     """(header, rows) of a record file; rows is (n, len(columns)) float64."""
     data = Path(path).read_bytes()
-    if not data.startswith(_MAGIC):
+    start = len(_MAGIC) + _LEN.size
+    if not data.startswith(_MAGIC) or len(data) < start:
         raise ValueError(f"{path}: not a record file")
     (n,) = _LEN.unpack_from(data, len(_MAGIC))
-    start = len(_MAGIC) + _LEN.size
-    header = json.loads(data[start:start + n])
+    try:
+        header = json.loads(data[start:start + n])
+    except ValueError:
+        raise ValueError(f"{path}: truncated header") from None
     width = len(header["columns"])
     body = data[start + n:]
     whole = len(body) // (8 * width) * 8 * width

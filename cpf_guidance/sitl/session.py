@@ -168,7 +168,8 @@ def run_session(opts: SessionOptions) -> dict[str, Any]:
     wall0 = time.perf_counter()
     py = [sys.executable, "-m", "cpf_guidance"]
     vehicle_argv = [*py, "vehicle", str(session_mission), "--model", model,
-                    "--realtime" if opts.realtime else "--lockstep", "--host", opts.host,
+                    *(["--realtime", "--wait-companions"] if opts.realtime else ["--lockstep"]),
+                    "--host", opts.host,
                     "--log-dir", str(logs), "--tlog-dir", str(tlogs), "--report-json"]
     for g in opts.gcs:
         vehicle_argv += ["--gcs", g]
@@ -278,22 +279,23 @@ def _progress(vehicle: _Child, children: list[_Child], duration_s: float) -> Non
 
 
 def _stop_children(children: Sequence[_Child], grace_s: float) -> dict[str, int]:
-    """Companions first (they write their results on SIGTERM), then the vehicle."""
-    codes: dict[str, int] = {}
-    for c in children:  # a vehicle that has reported its end exits by itself
-        if c.name == "vehicle" and "done" in c.last and c.running:
-            try:
-                c.proc.wait(grace_s)
-            except subprocess.TimeoutExpired:
-                pass
-    for c in sorted(children, key=lambda c: c.name == "vehicle"):
-        if c.running:
+    """SIGTERM once to every child still running (a vehicle that reported its end is left to
+    exit by itself), then wait; SIGKILL what is left after ``grace_s``. One SIGTERM only: a
+    second one could reach a child in interpreter shutdown, where it would kill it."""
+    for c in children:
+        if c.running and not (c.name == "vehicle" and "done" in c.last):
             try:
                 os.killpg(c.proc.pid, signal.SIGTERM)
             except (ProcessLookupError, PermissionError):
                 pass
+    deadline = time.monotonic() + grace_s
+    codes: dict[str, int] = {}
     for c in children:
-        codes[c.name] = c.stop(grace_s)
+        try:
+            c.proc.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            pass
+        codes[c.name] = c.stop(0.0)  # SIGKILL if still there; reaps the group
     return codes
 
 
@@ -306,22 +308,22 @@ def build_team_log(mission: Mission, logs: Path) -> tuple[TeamLog, dict[str, Any
         aid = a.id
         truth_path = logs / f"truth_{aid}.rec"
         statuses: dict[int, Any] = {}
-        sp = logs / f"status_{aid}.rec"
-        if sp.exists():
-            _, srows = R.read_records(sp)
+        try:
+            _, srows = R.read_records(logs / f"status_{aid}.rec")
             for row in srows:
                 statuses[int(row[0])] = R.status_from_row(row)
-        else:
-            missing[f"status_{aid}"] = "no status records"
-        if truth_path.exists():
+        except (OSError, ValueError) as exc:
+            missing[f"status_{aid}"] = f"no status records ({exc.__class__.__name__})"
+        try:
             header, rows = R.read_records(truth_path)
+        except (OSError, ValueError) as exc:
+            missing[f"truth_{aid}"] = f"no truth records ({exc.__class__.__name__})"
+        else:
             cols = header["columns"][2:]
             for row in rows:
                 t_us = int(row[0])
                 truth = {c: float(v) for c, v in zip(cols, row[2:], strict=True)}
                 log.add(aid, seconds(t_us), truth, statuses.get(t_us), float(row[1]))
-        else:
-            missing[f"truth_{aid}"] = "no truth records"
         res = R.read_json(logs / f"companion_{aid}.json")
         if res is None:
             missing[f"companion_{aid}"] = "no result (process killed?)"

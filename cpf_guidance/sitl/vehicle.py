@@ -21,6 +21,9 @@ what arrived since the last tick (holding the last command, so the 3 s lapse to 
 works as on ArduPlane), send replies and the telemetry due, advance the physics to the next
 tick, sleep until it.
 
+In a real-time session the clock starts once every companion has sent something
+(``--wait-companions``); alone, ``cpf vehicle --realtime`` starts at once, as an autopilot.
+
 Scripted pilot (``--pilot ID:T_S:MODE``): the mode of aircraft ID is switched at the first
 frame at or after T_S, before its telemetry, as a pilot's switch would.
 """
@@ -83,6 +86,7 @@ class VehicleOptions:
     report_json: bool = False
     start_timeout_s: float = 60.0
     lockstep_timeout_s: float = 10.0
+    wait_for_companions: bool = False  # real time: start the clock once each has spoken
 
 
 @dataclass
@@ -315,6 +319,10 @@ class VehicleWorld:
         hosted = list(self.hosted.values())
         parent = ParentWatch()
         frame = self.frame_us
+        if self.opts.wait_for_companions and not self._wait(
+                signals, lambda: all(h.companion is not None for h in hosted),
+                self.opts.start_timeout_s, -1, "message from the companion"):
+            return
         wall0 = time.perf_counter()
         try:
             for k in range(self.n_frames):
