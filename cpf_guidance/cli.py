@@ -115,11 +115,16 @@ def cmd_sitl(args: argparse.Namespace) -> int:
     except MissionError as exc:
         print(exc, file=sys.stderr)
         return EXIT_BAD_INPUT
+    from cpf_guidance.sitl.session import unsupported_in_sitl
+    problems = unsupported_in_sitl(mission)
+    if problems:
+        print("cpf sitl: not in the SITL yet:\n" + "\n".join(f"  - {p}" for p in problems),
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
     opts = SessionOptions(mission, Path(args.out), model=args.model, realtime=args.realtime,
                           plots=not args.no_plots,
                           progress=args.progress or (sys.stderr.isatty() and not args.quiet),
-                          timeout_s=args.timeout, gcs=tuple(args.gcs or ()),
-                          pilot=tuple(args.pilot or ()))
+                          timeout_s=args.timeout, gcs=tuple(args.gcs or ()))
     summary = run_session(opts)
     if not args.quiet:
         _print_summary(summary)
@@ -128,15 +133,14 @@ def cmd_sitl(args: argparse.Namespace) -> int:
 
 
 def cmd_vehicle(args: argparse.Namespace) -> int:
-    from cpf_guidance.sitl.vehicle import VehicleOptions, parse_pilot, run_vehicle
+    from cpf_guidance.sitl.vehicle import VehicleOptions, run_vehicle
     try:
         mission = load_mission(args.mission, list(args.set or []))
-        pilot = tuple(parse_pilot(p) for p in args.pilot or ())
         opts = VehicleOptions(
             mission, args.model or mission.model.default, tuple(args.aircraft or ()),
             lockstep=not args.realtime if (args.realtime or args.lockstep)
             else mission.session.lockstep,
-            host=args.host, gcs=tuple(args.gcs or ()), pilot=pilot,
+            host=args.host, gcs=tuple(args.gcs or ()),
             log_dir=Path(args.log_dir) if args.log_dir else None,
             tlog_dir=Path(args.tlog_dir) if args.tlog_dir else None,
             report_json=args.report_json, lockstep_timeout_s=args.lockstep_timeout,
@@ -233,8 +237,6 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--gcs", action="append", metavar="URL",
                    help="also stream every stand-in to this udpout URL (e.g. a GCS on "
                         "udpout:127.0.0.1:14550)")
-    t.add_argument("--pilot", action="append", metavar="ID:T_S:MODE",
-                   help="switch aircraft ID's flight mode at T_S, as a pilot would")
     t.add_argument("--progress", action="store_true", help="progress line even if not a tty")
     t.add_argument("--no-plots", action="store_true")
     t.add_argument("--quiet", action="store_true")
@@ -252,7 +254,6 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--host", default="127.0.0.1", help="address to bind the ports on")
     v.add_argument("--gcs", action="append", metavar="URL", help="also stream to this "
                    "udpout URL (repeatable)")
-    v.add_argument("--pilot", action="append", metavar="ID:T_S:MODE")
     v.add_argument("--set", action="append", metavar="KEY=VALUE")
     v.add_argument("--log-dir", help="write truth records and vehicle.json here")
     v.add_argument("--tlog-dir", help="write autopilot_<id>.tlog here")

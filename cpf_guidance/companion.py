@@ -18,8 +18,9 @@ the autopilot it feeds each message to the core and, when a guidance step is due
 coordination inbox, steps, then sends the coordination datagrams, then one datagram of
 commands (plus a 1 Hz HEARTBEAT, and in lockstep the CPF_LOCKSTEP_ACK last; see
 :mod:`cpf_guidance.link.lockstep`). The wall clock is used only for link housekeeping
-(re-sending the stream requests until telemetry flows, heartbeats while it does not, log
-flushing), never by the guidance.
+(re-sending the stream requests until telemetry flows, heartbeats while it does not,
+declaring a silent autopilot lost after ``autopilot_timeout_s``, log flushing), never by the
+guidance.
 
 Nothing received from the network can stop it: undecodable bytes, other systems' messages,
 unknown senders and a clock that jumps back are counted and dropped. SIGINT/SIGTERM (or the
@@ -40,7 +41,7 @@ from cpf_guidance.core.agent import Agent
 from cpf_guidance.link import cpfmav
 from cpf_guidance.link.codec import LinkCodec
 from cpf_guidance.link.companion_core import (
-    ONBOARD_COMPONENT_ID, CompanionConfig, CompanionCore,
+    ONBOARD_COMPONENT_ID, CompanionConfig, CompanionCore, EngageState,
 )
 from cpf_guidance.link.lockstep import lockstep_ack
 from cpf_guidance.link.neighbours import NeighbourLink
@@ -71,6 +72,7 @@ class CompanionOptions:
     autopilot_tlog: bool = True
     report_json: bool = False  # JSON progress lines on stdout (for cpf sitl)
     startup_retry_s: float = 2.0
+    autopilot_timeout_s: float = 1.0  # real time: silence after which the autopilot is lost
 
 
 def neighbour_addresses(mission: Mission, aid: int) -> dict[int, Address]:
@@ -211,9 +213,21 @@ class CompanionProcess:
             self._startup_wall = now
 
     def _housekeeping(self, now: float) -> None:
-        """Stream requests until telemetry flows (and again when it stops); heartbeats."""
+        """Stream requests until telemetry flows (and again when it stops); heartbeats; a
+        silent autopilot declared lost (real time only: in lockstep nothing moves without
+        it)."""
         if self.autopilot.peer is None:
             return
+        core = self.core
+        if (not self.opts.lockstep and self._last_gpi_wall is not None
+                and now - self._last_gpi_wall > self.opts.autopilot_timeout_s
+                and core.state is not EngageState.AUTOPILOT_LOST):
+            # the autopilot's clock has stopped with it: extrapolate it by the wall clock
+            t_us = self.t_us + int((now - self._last_gpi_wall) * 1e6)
+            lost = core.autopilot_lost(t_us)
+            self.neighbours.send(t_us, lost.to_neighbours)
+            print(f"cpf companion: aircraft {self.aid}: autopilot silent for "
+                  f"{now - self._last_gpi_wall:.1f} s, not commanding", file=sys.stderr)
         if self._streaming and not self.opts.lockstep and self._last_gpi_wall is not None \
                 and now - self._last_gpi_wall > self.opts.startup_retry_s:
             self._streaming = False  # telemetry stopped: ask again (autopilot rebooted?)
@@ -234,7 +248,7 @@ class CompanionProcess:
                     self.clock_backwards += 1
                     continue
                 self.t_us = m.time_boot_ms * 1000
-                self._streaming = True
+                self._streaming = self._startup_wall is not None  # at the rates we asked
                 self._last_gpi_wall = now
             core.on_autopilot(m)
 
@@ -288,7 +302,7 @@ class CompanionProcess:
 
     # ------------------------------------------------------------------ results
     def result(self) -> dict:
-        from cpf_guidance.simulate import collect_totals
+        from cpf_guidance.simulate import collect_totals, companion_extra
         from cpf_guidance.sitl.records import events_to_json, totals_to_json
 
         log = TeamLog(self.opts.mission)
@@ -301,6 +315,7 @@ class CompanionProcess:
             "stopped_by": self.stopped_by,
             "state": self.core.state.value,
             "totals": totals_to_json(log.totals[self.aid]),
+            "extra": companion_extra(self.core),
             "events": events_to_json(log.events[self.aid]),
             "companion": {
                 "steps": c.steps, "roll_commands": c.roll_commands,

@@ -248,11 +248,15 @@ def _autopilot_frames(mission, vehicles, agents, bus, log, n_frames, timeline):
                                    cores, pending, heard_us, to_standin)
     finally:
         for aid, core in cores.items():
-            log.totals[aid].extra.update(
-                autopilot_lost_s=[seconds(t) for t in core.counters.autopilot_lost],
-                autopilot_back_s=[seconds(t) for t in core.counters.autopilot_back],
-                speed_commands=core.counters.speed_commands,
-                final_state=core.state.value)
+            log.totals[aid].extra.update(companion_extra(core))
+
+
+def companion_extra(core) -> dict:
+    """A companion core's per-aircraft summary entries (the SITL's companions report the same)."""
+    return {"autopilot_lost_s": [seconds(t) for t in core.counters.autopilot_lost],
+            "autopilot_back_s": [seconds(t) for t in core.counters.autopilot_back],
+            "speed_commands": core.counters.speed_commands,
+            "final_state": core.state.value}
 
 
 def _autopilot_loop(mission, vehicles, bus, log, n_frames, timeline, standins, cores, pending,

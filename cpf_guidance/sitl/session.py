@@ -46,7 +46,8 @@ from cpf_guidance.runfolder import RunOutcome, TeamLog, summarize, write_run_fol
 from cpf_guidance.runtime import alive, spawn, stop
 from cpf_guidance.sitl import records as R
 
-__all__ = ["SessionOptions", "run_session", "assign_ports", "build_team_log"]
+__all__ = ["SessionOptions", "run_session", "assign_ports", "build_team_log",
+           "unsupported_in_sitl"]
 
 _LIVE: list[subprocess.Popen] = []
 
@@ -70,10 +71,23 @@ class SessionOptions:
     progress: bool = False
     timeout_s: float | None = None  # wall-time limit of the whole session
     gcs: tuple[str, ...] = ()
-    pilot: tuple[str, ...] = ()  # ID:T_S:MODE, passed to cpf vehicle
     host: str = "127.0.0.1"
     stop_grace_s: float = 5.0
     start_timeout_s: float = 60.0
+
+
+def unsupported_in_sitl(mission: Mission) -> list[str]:
+    """What of the mission the SITL cannot fly yet (issue 5: faults over UDP), one line each."""
+    out = []
+    n = mission.network
+    fields = ("loss", "delay_s", "jitter_s", "duplicate", "reorder")
+    if any(getattr(n, f) for f in fields) or n.links:
+        out.append("network: coordination link faults are injected in process only so far "
+                   "(cpf simulate); the SITL's links are perfect")
+    for k, e in enumerate(mission.faults):
+        if e.kind != "leave_guided":
+            out.append(f"faults[{k}]: {e.kind} is flown in process only so far (cpf simulate)")
+    return out
 
 
 def assign_ports(mission: Mission, host: str = "127.0.0.1") -> Mission:
@@ -155,6 +169,9 @@ def _raise_interrupted(signum, frame):  # SIGTERM to the session: as Ctrl-C
 
 def run_session(opts: SessionOptions) -> dict[str, Any]:
     """Run one SITL session and write its run folder; returns the summary."""
+    problems = unsupported_in_sitl(opts.mission)
+    if problems:
+        raise ValueError("not in the SITL yet: " + "; ".join(problems))
     out = Path(opts.out)
     logs, tlogs = out / "logs", out / "tlogs"
     for d in (out, logs, tlogs):
@@ -173,8 +190,6 @@ def run_session(opts: SessionOptions) -> dict[str, Any]:
                     "--log-dir", str(logs), "--tlog-dir", str(tlogs), "--report-json"]
     for g in opts.gcs:
         vehicle_argv += ["--gcs", g]
-    for p in opts.pilot:
-        vehicle_argv += ["--pilot", p]
     children: list[_Child] = []
     outcome, reason = RunOutcome.COMPLETED, ""
     old_term = signal.signal(signal.SIGTERM, _raise_interrupted)
@@ -329,6 +344,7 @@ def build_team_log(mission: Mission, logs: Path) -> tuple[TeamLog, dict[str, Any
             missing[f"companion_{aid}"] = "no result (process killed?)"
             continue
         log.totals[aid] = R.totals_from_json(res["totals"])
+        log.totals[aid].extra.update(res.get("extra", {}))
         log.events[aid] = R.events_from_json(res["events"])
         link = res.get("coordination_link", {})
         by_reason = link.get("rejects", {})

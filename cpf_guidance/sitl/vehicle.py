@@ -24,8 +24,9 @@ tick, sleep until it.
 In a real-time session the clock starts once every companion has sent something
 (``--wait-companions``); alone, ``cpf vehicle --realtime`` starts at once, as an autopilot.
 
-Scripted pilot (``--pilot ID:T_S:MODE``): the mode of aircraft ID is switched at the first
-frame at or after T_S, before its telemetry, as a pilot's switch would.
+A pilot: the mission's ``leave_guided`` faults (:class:`~cpf_guidance.faults.FaultTimeline`)
+switch an aircraft's mode at the first frame at or after their time, before its telemetry,
+exactly as the in-process autopilot road does.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ from pathlib import Path
 from typing import Sequence
 
 from cpf_guidance.core.types import seconds
+from cpf_guidance.faults import FaultTimeline
 from cpf_guidance.link import cpfmav
 from cpf_guidance.link.arduplane import PlaneMode
 from cpf_guidance.link.codec import LinkCodec
@@ -49,27 +51,10 @@ from cpf_guidance.runfolder import RunOutcome
 from cpf_guidance.runtime import JsonLines, ParentWatch, StopSignals
 from cpf_guidance.sim.standin import StandIn, build_standin
 
-__all__ = ["PilotAction", "parse_pilot", "VehicleOptions", "VehicleWorld", "run_vehicle"]
+__all__ = ["VehicleOptions", "VehicleWorld", "run_vehicle"]
 
 _OUTCOMES = {o.value: o for o in RunOutcome}
 _MAX_LEARNED_PEERS = 4
-
-
-@dataclass(frozen=True, slots=True)
-class PilotAction:
-    aircraft_id: int
-    t_us: int
-    mode: PlaneMode
-
-
-def parse_pilot(text: str) -> PilotAction:
-    """``ID:T_S:MODE`` (MODE an ArduPlane mode name or number), e.g. ``1:2.5:FBWA``."""
-    try:
-        aid, t_s, mode = text.split(":")
-        pm = PlaneMode(int(mode)) if mode.isdigit() else PlaneMode[mode.upper()]
-        return PilotAction(int(aid), int(round(float(t_s) * 1e6)), pm)
-    except (ValueError, KeyError):
-        raise ValueError(f"--pilot {text!r}: expected ID:T_S:MODE, e.g. 1:2.5:FBWA") from None
 
 
 @dataclass(frozen=True)
@@ -80,7 +65,6 @@ class VehicleOptions:
     lockstep: bool = True
     host: str = "127.0.0.1"
     gcs: tuple[str, ...] = ()  # udpout URLs every aircraft also streams to
-    pilot: tuple[PilotAction, ...] = ()
     log_dir: Path | None = None
     tlog_dir: Path | None = None
     report_json: bool = False
@@ -144,7 +128,7 @@ class VehicleWorld:
             tlog = TlogWriter(opts.tlog_dir / f"autopilot_{aid}.tlog") if opts.tlog_dir else None
             self.hosted[aid] = Hosted(aid, build_standin(m, aid, vehicles[aid]), sock,
                                       LinkCodec(aid, 1), [u.address for u in mirrors], tlog)
-        self.pilot = sorted(opts.pilot, key=lambda p: p.t_us)
+        self.timeline = FaultTimeline(m)
         self.truth_rec: dict = {}
         self.frames_done = 0
         self.outcome, self.reason = RunOutcome.COMPLETED, ""
@@ -244,11 +228,11 @@ class VehicleWorld:
 
     # ------------------------------------------------------------------ per frame
     def _pilot(self, t_us: int) -> None:
-        while self.pilot and self.pilot[0].t_us <= t_us:
-            p = self.pilot.pop(0)
-            h = self.hosted.get(p.aircraft_id)
+        """The mission's ``leave_guided`` faults: a pilot's mode switch at this frame."""
+        for change in self.timeline.modes_at(t_us):
+            h = self.hosted.get(change.aircraft)
             if h is not None:
-                h.standin.set_mode(p.mode, t_us)
+                h.standin.set_mode(PlaneMode[change.mode], t_us)
 
     def _log_and_advance(self, t_us: int) -> bool:
         """Log every aircraft's frame, advance them; False (outcome set) if one failed."""

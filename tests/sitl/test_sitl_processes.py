@@ -16,6 +16,7 @@ from sitl_helpers import FIG3, ROOT, processes_mentioning, read_tlog, wait_no_pr
 
 from cpf_guidance.core.types import MessageKind
 from cpf_guidance.mission import load_mission
+from cpf_guidance.simulate import run_inprocess
 from cpf_guidance.sitl.session import SessionOptions, run_session
 
 
@@ -37,13 +38,18 @@ def _running_companions(out: Path) -> list[tuple[int, str]]:
 
 
 def test_companion_stops_and_resumes_commanding_when_a_pilot_leaves_guided(tmp_path):
-    """The pilot switches aircraft 1 to FBWA at 1 s and back to GUIDED at 2.5 s: over UDP its
-    companion sends no SET_ATTITUDE_TARGET in between (it learns the mode from the 1 Hz
-    HEARTBEAT), tells its neighbours it left and rejoined, and flies again."""
-    m = load_mission(FIG3, ["session.duration_s=4", "coordination.mu_m=0.01"])
-    s = run_session(SessionOptions(m, tmp_path / "run", plots=False,
-                                   pilot=("1:1.0:FBWA", "1:2.5:GUIDED")))
+    """The pilot switches aircraft 1 to FBWA at 1 s and back to GUIDED at 2.5 s (the
+    mission's leave_guided fault): over UDP its companion sends no SET_ATTITUDE_TARGET in
+    between (it learns the mode from the 1 Hz HEARTBEAT), tells its neighbours it left and
+    rejoined, and flies again; all as the in-process autopilot road does, bit for bit."""
+    m = load_mission(FIG3, ["session.duration_s=4", "coordination.mu_m=0.01",
+                            "faults=[{t_s: 1.0, kind: leave_guided, aircraft: 1, "
+                            "duration_s: 1.5, mode: FBWA}]"])
+    s = run_session(SessionOptions(m, tmp_path / "run", plots=False))
+    ref, _ = run_inprocess(m, "unicycle", plots=False, road="autopilot")
     assert s["outcome"] == "completed"
+    assert s["aircraft"] == ref["aircraft"] and s["formation"] == ref["formation"]
+    assert ref["aircraft"][0]["final_state"] == "engaged"
     msgs = read_tlog(tmp_path / "run" / "tlogs" / "autopilot_1.tlog")
     roll = sorted({t for t, m in msgs if m.get_type() == "SET_ATTITUDE_TARGET"})
     modes = [(t, m.custom_mode) for t, m in msgs if m.get_type() == "HEARTBEAT"
@@ -149,6 +155,16 @@ def test_session_survives_garbage_and_strangers_and_counts_them(tmp_path):
     for v in s["session"]["vehicle"].values():
         assert v["mode"] == "GUIDED"  # the stranger's SET_MODE was not obeyed
         assert v["link_rejects"].get("junk", 0) > 0 and v["from_others"]["SET_MODE"] == 10
+
+
+def test_sitl_refuses_what_it_cannot_fly_yet(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "cpf_guidance", "sitl", FIG3, "--out",
+                        str(tmp_path / "x"), "--set", "network.loss=0.1", "--set",
+                        "faults=[{t_s: 1, kind: kill_companion, aircraft: 2}]"],
+                       capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert r.returncode == 2
+    assert "network: coordination link faults" in r.stderr and "kill_companion" in r.stderr
+    assert not (tmp_path / "x").exists()
 
 
 def test_realtime_session_flies_at_the_wall_clock(tmp_path):
