@@ -261,6 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--wait-companions", action="store_true",
                    help="real time: start the clock once every companion has spoken")
     v.add_argument("--report-json", action="store_true", help=argparse.SUPPRESS)
+    v.add_argument("--profile", metavar="FILE", help="write cProfile statistics here")
     v.set_defaults(func=cmd_vehicle)
 
     c2 = sub.add_parser("companion", help="one aircraft's guidance against an autopilot URL")
@@ -282,6 +283,7 @@ def build_parser() -> argparse.ArgumentParser:
     c2.add_argument("--tlog-dir", help="write coord_<id>.tlog (and the autopilot link) here")
     c2.add_argument("--no-autopilot-tlog", action="store_true")
     c2.add_argument("--report-json", action="store_true", help=argparse.SUPPRESS)
+    c2.add_argument("--profile", metavar="FILE", help="write cProfile statistics here")
     c2.set_defaults(func=cmd_companion)
 
     r = sub.add_parser("report", help="(re)draw the plots of a run folder")
@@ -295,6 +297,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    profile = getattr(args, "profile", None)
+    if profile:  # cpf vehicle / companion --profile FILE: cProfile stats of the whole run
+        import cProfile
+        prof = cProfile.Profile()
+        try:
+            return prof.runcall(args.func, args)
+        finally:
+            prof.dump_stats(profile)
     return args.func(args)
 
 

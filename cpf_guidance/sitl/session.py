@@ -72,6 +72,7 @@ class SessionOptions:
     timeout_s: float | None = None  # wall-time limit of the whole session
     gcs: tuple[str, ...] = ()
     host: str = "127.0.0.1"
+    profile_dir: Path | None = None  # cProfile statistics of every child, for tools/
     stop_grace_s: float = 5.0
     start_timeout_s: float = 60.0
 
@@ -190,6 +191,8 @@ def run_session(opts: SessionOptions) -> dict[str, Any]:
                     "--log-dir", str(logs), "--tlog-dir", str(tlogs), "--report-json"]
     for g in opts.gcs:
         vehicle_argv += ["--gcs", g]
+    if opts.profile_dir is not None:
+        vehicle_argv += ["--profile", str(Path(opts.profile_dir) / "vehicle.prof")]
     children: list[_Child] = []
     outcome, reason = RunOutcome.COMPLETED, ""
     old_term = signal.signal(signal.SIGTERM, _raise_interrupted)
@@ -208,6 +211,8 @@ def run_session(opts: SessionOptions) -> dict[str, Any]:
                             "--no-autopilot-tlog", "--report-json"]
                     if not opts.realtime:
                         argv.append("--lockstep")
+                    if opts.profile_dir is not None:
+                        argv += ["--profile", str(Path(opts.profile_dir) / f"companion_{a.id}.prof")]
                     children.append(_Child(f"companion_{a.id}", argv, logs))
                 outcome, reason = _supervise(vehicle, children, mission, opts, wall0)
         except (KeyboardInterrupt, _Interrupted):
@@ -381,6 +386,7 @@ def _write_results(out: Path, mission: Mission, model: str, opts: SessionOptions
         "loop_wall_s": loop,
         "loop_real_time_factor": sim_s / loop if loop > 0 else math.nan,
         "frames": frames,
+        "phases_s": vres.get("phases_s", {}),
         "exit_codes": codes,
         "ports": {str(a.id): {"autopilot": a.link.autopilot_port,
                               "coordination": a.link.coordination_port}

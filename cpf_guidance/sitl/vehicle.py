@@ -55,6 +55,8 @@ __all__ = ["VehicleOptions", "VehicleWorld", "run_vehicle"]
 
 _OUTCOMES = {o.value: o for o in RunOutcome}
 _MAX_LEARNED_PEERS = 4
+#: Where a lockstep frame's wall time goes (vehicle.json ``phases_s``).
+PHASES = ("telemetry_encode", "send", "wait_companions", "commands", "log_advance")
 
 
 @dataclass(frozen=True)
@@ -133,26 +135,35 @@ class VehicleWorld:
         self.frames_done = 0
         self.outcome, self.reason = RunOutcome.COMPLETED, ""
         self.loop_wall_s = 0.0
+        self.phases_s = [0.0] * len(PHASES)  # lockstep: wall time per phase of the frames
         self.overruns = 0
 
     # ------------------------------------------------------------------ I/O
-    def _send(self, h: Hosted, t_us: int, replies: list, telemetry: list) -> None:
-        """Replies and telemetry to the companion in one datagram; telemetry alone to the
-        mirrors (ArduPilot answers a command on the link it came from only)."""
-        if not replies and not telemetry:
-            return
+    def _encode(self, h: Hosted, t_us: int, replies: list, telemetry: list
+                ) -> tuple[bytes, bytes]:
+        """(datagram for the companion: replies then telemetry, datagram for the mirrors:
+        telemetry only; ArduPilot answers a command on the link it came from only)."""
         enc = h.codec.encode
         rep = [enc(m) for m in replies]
         tel = [enc(m) for m in telemetry]
         if h.tlog is not None:
-            for f in rep + tel:
+            for f in rep:
                 h.tlog.write(t_us, f)
-        if h.companion is not None:
-            h.sock.sendto(b"".join(rep + tel), h.companion)
-        if tel and h.mirrors:
-            data = b"".join(tel)
+            for f in tel:
+                h.tlog.write(t_us, f)
+        tel_bytes = b"".join(tel)
+        return b"".join(rep) + tel_bytes, tel_bytes
+
+    def _transmit(self, h: Hosted, datagrams: tuple[bytes, bytes]) -> None:
+        to_companion, to_mirrors = datagrams
+        if h.companion is not None and to_companion:
+            h.sock.sendto(to_companion, h.companion)
+        if to_mirrors:
             for addr in h.mirrors:
-                h.sock.sendto(data, addr)
+                h.sock.sendto(to_mirrors, addr)
+
+    def _send(self, h: Hosted, t_us: int, replies: list, telemetry: list) -> None:
+        self._transmit(h, self._encode(h, t_us, replies, telemetry))
 
     def _receive(self, h: Hosted, t_us: int) -> None:
         """Sort what waits on ``h``'s socket: companion messages, acks, other peers.
@@ -278,21 +289,37 @@ class VehicleWorld:
         wall0 = time.perf_counter()
         frame = self.frame_us
         try:
+            T = self.phases_s
             for k in range(self.n_frames):
+                p0 = time.perf_counter()
                 t_us = k * frame
                 self._pilot(t_us)
-                for h in hosted:
-                    self._send(h, t_us, h.replies, h.standin.telemetry(t_us))
+                # every datagram first, then the sends back to back: a send wakes a
+                # companion, which may take this core; the others should be on their way
+                out = [self._encode(h, t_us, h.replies, h.standin.telemetry(t_us))
+                       for h in hosted]
+                p1 = time.perf_counter()
+                for h, datagrams in zip(hosted, out):
+                    self._transmit(h, datagrams)
                     h.replies = []
+                p2 = time.perf_counter()
                 if not self._wait(signals, lambda: all(h.acked_us == t_us for h in hosted),
                                   self.opts.lockstep_timeout_s, t_us,
                                   f"lockstep ack for t = {seconds(t_us):g} s"):
                     return
+                p3 = time.perf_counter()
                 for h in hosted:
                     h.replies = h.standin.command(t_us, h.inbound)
                     h.inbound = []
+                p4 = time.perf_counter()
                 if not self._log_and_advance(t_us):
                     return
+                p5 = time.perf_counter()
+                T[0] += p1 - p0
+                T[1] += p2 - p1
+                T[2] += p3 - p2
+                T[3] += p4 - p3
+                T[4] += p5 - p4
                 if report is not None:
                     report.maybe(frame=k + 1, t_us=t_us + frame,
                                  wall_s=time.perf_counter() - wall0)
@@ -348,6 +375,7 @@ class VehicleWorld:
             "lockstep": self.opts.lockstep, "frames": self.frames_done,
             "frames_planned": self.n_frames, "frame_us": self.frame_us,
             "loop_wall_s": self.loop_wall_s, "overruns": self.overruns, "aircraft": {},
+            "phases_s": dict(zip(PHASES, self.phases_s)),
         }
         for h in self.hosted.values():
             c = h.standin.endpoint.counters
