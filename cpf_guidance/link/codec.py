@@ -32,6 +32,10 @@ decode (:attr:`Reject.NOT_FINITE`).
 Telemetry field sets of :mod:`cpf_guidance.link.telemetry` ⇄ MAVLink messages:
 :func:`telemetry_to_mavlink`, :func:`telemetry_from_mavlink` (exact both ways).
 
+Speed: unsigned MAVLink 2 frames are packed and unpacked by
+:mod:`cpf_guidance.link.fastframe` (precomputed plans, byte for byte as pymavlink); signed and
+MAVLink 1 frames go through pymavlink.
+
 Caveat: the generated module reads the environment variable ``MAV_IGNORE_CRC`` at import;
 never set it.
 """
@@ -57,6 +61,7 @@ from cpf_guidance.core.types import (
     seconds,
 )
 from cpf_guidance.link import cpfmav
+from cpf_guidance.link import fastframe as _fast
 from cpf_guidance.link.telemetry import (
     Attitude,
     GlobalPositionInt,
@@ -245,7 +250,10 @@ class LinkCodec:
     # -- encoding --------------------------------------------------------------------------
     def encode(self, msg: MAVLinkMessage) -> bytes:
         """Bytes of one frame carrying ``msg`` (signed if configured); advances the sequence."""
-        buf = msg.pack(self._tx)
+        if self.signing is None and _fast.AVAILABLE:
+            buf = _fast.pack_unsigned(msg, self._tx.seq, self.system_id, self.component_id)
+        else:
+            buf = msg.pack(self._tx)
         self._tx.seq = (self._tx.seq + 1) & 0xFF
         self.counters.frames_out += 1
         self.counters.bytes_out += len(buf)
@@ -329,6 +337,14 @@ class LinkCodec:
             signed = False
         if msgid not in cpfmav.mavlink_map:
             return Reject.UNKNOWN_MESSAGE
+        if not signed and frame[0] == _V2 and _fast.AVAILABLE:
+            try:
+                msg = _fast.unpack_unsigned(frame, msgid)
+            except _fast.FrameError as exc:
+                return Reject.BAD_CRC if exc.crc else Reject.MALFORMED
+            if self.signing is not None and msgid not in self.signing.accept_unsigned_ids:
+                return Reject.UNSIGNED
+            return msg
         try:
             msg = self._rx.decode(bytearray(frame))
         except cpfmav.MAVError as exc:
