@@ -74,7 +74,7 @@ class ParentWatch:
         return os.getppid() != self._ppid
 
 
-def _die_with_parent(parent_pid: int) -> None:
+def _die_with_parent(parent_pid: int, batch: bool = False) -> None:
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
@@ -82,18 +82,25 @@ def _die_with_parent(parent_pid: int) -> None:
         pass
     if os.getppid() != parent_pid:  # the parent died before prctl took effect
         os._exit(1)
+    if batch:
+        try:  # no wake-up preemption: a sender finishes its burst of datagrams first
+            os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+        except (AttributeError, OSError):
+            pass
 
 
 def spawn(argv: Sequence[str], *, stderr_path: str | os.PathLike[str],
-          cwd: str | None = None) -> subprocess.Popen:
+          cwd: str | None = None, batch: bool = False) -> subprocess.Popen:
     """Start ``argv`` in its own process group, stdout a pipe (its :class:`JsonLines`),
-    stderr into ``stderr_path``; it gets SIGTERM if this process dies."""
+    stderr into ``stderr_path``; it gets SIGTERM if this process dies. ``batch``: Linux
+    SCHED_BATCH (measured a few per cent faster for lockstep sessions on 2 cores; not for
+    real time, where it would delay wake-ups)."""
     me = os.getpid()
     err = open(stderr_path, "wb")
     try:
         return subprocess.Popen(
             list(argv), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=err,
-            cwd=cwd, start_new_session=True, preexec_fn=lambda: _die_with_parent(me),
+            cwd=cwd, start_new_session=True, preexec_fn=lambda: _die_with_parent(me, batch),
             close_fds=True)
     finally:
         err.close()

@@ -109,11 +109,11 @@ def assign_ports(mission: Mission, host: str = "127.0.0.1") -> Mission:
 
 
 class _Child:
-    def __init__(self, name: str, argv: list[str], logs: Path) -> None:
+    def __init__(self, name: str, argv: list[str], logs: Path, batch: bool = False) -> None:
         self.name = name
         self.argv = argv
         self.stderr_path = logs / f"{name}.stderr"
-        self.proc = spawn(argv, stderr_path=self.stderr_path)
+        self.proc = spawn(argv, stderr_path=self.stderr_path, batch=batch)
         _LIVE.append(self.proc)
         self._buf = b""
         self.last: dict[str, Any] = {}
@@ -199,7 +199,7 @@ def run_session(opts: SessionOptions) -> dict[str, Any]:
     vehicle: _Child | None = None
     try:
         try:
-            vehicle = _Child("vehicle", vehicle_argv, logs)
+            vehicle = _Child("vehicle", vehicle_argv, logs, batch=not opts.realtime)
             children.append(vehicle)
             outcome, reason = _wait_ready(vehicle, opts.start_timeout_s)
             if outcome is RunOutcome.COMPLETED:
@@ -213,7 +213,8 @@ def run_session(opts: SessionOptions) -> dict[str, Any]:
                         argv.append("--lockstep")
                     if opts.profile_dir is not None:
                         argv += ["--profile", str(Path(opts.profile_dir) / f"companion_{a.id}.prof")]
-                    children.append(_Child(f"companion_{a.id}", argv, logs))
+                    children.append(_Child(f"companion_{a.id}", argv, logs,
+                                           batch=not opts.realtime))
                 outcome, reason = _supervise(vehicle, children, mission, opts, wall0)
         except (KeyboardInterrupt, _Interrupted):
             outcome, reason = RunOutcome.INTERRUPTED, "interrupted (Ctrl-C or SIGTERM)"
