@@ -1,5 +1,5 @@
 # Quick start (each sets itself up in .venv on first use):
-#   make sitl    the main job: a headless multi-aircraft session on the default mission
+#   make sitl    the main job: a headless multi-aircraft SITL session (MAVLink/UDP) on the default mission
 #   make test    the test suite
 PY ?= python3
 VENV := .venv
@@ -16,8 +16,11 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
+# the shipped default mission once mission_configs/default.yaml exists, the paper's Fig. 3 until then
+MISSION ?= $(if $(wildcard mission_configs/default.yaml),,mission_configs/paper_fig3.yaml)
+
 sitl: $(STAMP)
-	$(VENV)/bin/cpf simulate mission_configs/paper_fig3.yaml --out $(OUT)
+	$(VENV)/bin/cpf sitl $(MISSION) --out $(OUT)
 
 test: $(STAMP)
 	$(VENV)/bin/python -m pytest -q
