@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-# the shipped default mission once mission_configs/default.yaml exists, the paper's Fig. 3 until then
+# the shipped default mission (empty: cpf sitl's own default), the paper's Fig. 3 in a checkout without it
 MISSION ?= $(if $(wildcard mission_configs/default.yaml),,mission_configs/paper_fig3.yaml)
 
 sitl: $(STAMP)

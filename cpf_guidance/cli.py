@@ -74,6 +74,12 @@ def _print_summary(s: dict) -> None:
     print(f"  {s['duration_s']:.1f} s simulated in {s['wall_s']:.2f} s "
           f"({_num(s['real_time_factor'], '.1f')}× real time); final spread "
           f"{_num(f['final_spread_m'], '.4g')} m, settled at {f['settle_time_s']} s")
+    sess = s.get("session")
+    if isinstance(sess, dict) and sess.get("loop_wall_s"):
+        print(f"  lockstep loop {sess['loop_wall_s']:.2f} s "
+              f"({_num(sess['loop_real_time_factor'], '.1f')}× real time; the rest is process "
+              f"start-up and the run folder)" if sess.get("lockstep") else
+              f"  real-time loop {sess['loop_wall_s']:.2f} s")
     for a in s["aircraft"]:
         print(f"  aircraft {a['id']}: {a['events']} events / {s['periodic_equivalent_updates']} "
               f"periodic, {a['messages_sent']} sent, {a['messages_rejected']} rejected, "
@@ -121,7 +127,8 @@ def cmd_sitl(args: argparse.Namespace) -> int:
         print("cpf sitl: not in the SITL yet:\n" + "\n".join(f"  - {p}" for p in problems),
               file=sys.stderr)
         return EXIT_BAD_INPUT
-    opts = SessionOptions(mission, Path(args.out), model=args.model, realtime=args.realtime,
+    opts = SessionOptions(mission, Path(args.out), model=args.model,
+                          realtime=args.realtime or not mission.session.lockstep,
                           plots=not args.no_plots,
                           progress=args.progress or (sys.stderr.isatty() and not args.quiet),
                           timeout_s=args.timeout, gcs=tuple(args.gcs or ()))

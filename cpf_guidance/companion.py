@@ -33,15 +33,18 @@ import select
 import sys
 import time
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 from cpf_guidance.core.agent import Agent
 from cpf_guidance.link import cpfmav
 from cpf_guidance.link.codec import LinkCodec
 from cpf_guidance.link.companion_core import (
-    ONBOARD_COMPONENT_ID, CompanionConfig, CompanionCore, EngageState,
+    ONBOARD_COMPONENT_ID,
+    CompanionConfig,
+    CompanionCore,
+    EngageState,
 )
 from cpf_guidance.link.lockstep import lockstep_ack
 from cpf_guidance.link.neighbours import NeighbourLink
@@ -50,8 +53,13 @@ from cpf_guidance.mission import Mission, build_agent_params, mission_graph
 from cpf_guidance.runfolder import TeamLog
 from cpf_guidance.runtime import JsonLines, ParentWatch, StopSignals
 
-__all__ = ["CompanionOptions", "AutopilotLink", "CompanionProcess", "run_companion",
-           "neighbour_addresses"]
+__all__ = [
+    "AutopilotLink",
+    "CompanionOptions",
+    "CompanionProcess",
+    "neighbour_addresses",
+    "run_companion",
+]
 
 _GPI = cpfmav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
 

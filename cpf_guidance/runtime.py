@@ -21,9 +21,10 @@ import signal
 import subprocess
 import sys
 import time
-from typing import IO, Any, Sequence
+from collections.abc import Sequence
+from typing import IO, Any
 
-__all__ = ["StopSignals", "ParentWatch", "spawn", "stop", "JsonLines", "alive"]
+__all__ = ["JsonLines", "ParentWatch", "StopSignals", "alive", "spawn", "stop"]
 
 _PR_SET_PDEATHSIG = 1
 
@@ -96,11 +97,11 @@ def spawn(argv: Sequence[str], *, stderr_path: str | os.PathLike[str],
     SCHED_BATCH (measured a few per cent faster for lockstep sessions on 2 cores; not for
     real time, where it would delay wake-ups)."""
     me = os.getpid()
-    err = open(stderr_path, "wb")
+    err = open(stderr_path, "wb")  # noqa: SIM115 - handed to the child, closed here after
     try:
         return subprocess.Popen(
             list(argv), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=err,
-            cwd=cwd, start_new_session=True, preexec_fn=lambda: _die_with_parent(me, batch),
+            cwd=cwd, start_new_session=True, preexec_fn=lambda: _die_with_parent(me, batch),  # noqa: PLW1509 - no threads
             close_fds=True)
     finally:
         err.close()

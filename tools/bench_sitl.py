@@ -33,11 +33,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from cpf_guidance.mission import (  # noqa: E402
-    apply_overrides, default_mission_path, parse_mission, read_mission_data,
+from cpf_guidance.mission import (
+    apply_overrides,
+    default_mission_path,
+    parse_mission,
+    read_mission_data,
 )
-from cpf_guidance.simulate import run_inprocess  # noqa: E402
-from cpf_guidance.sitl.session import SessionOptions, run_session  # noqa: E402
+from cpf_guidance.simulate import run_inprocess
+from cpf_guidance.sitl.session import SessionOptions, run_session
 
 
 def team_of(data: dict, n: int) -> dict:
@@ -90,7 +93,7 @@ def bench(mission, model: str, repeat: int) -> dict:
         t0 = time.perf_counter()
         run_inprocess(two_frames, model, None, plots=False, road="autopilot")
         t1 = time.perf_counter()
-        r, _ = run_inprocess(mission, model, None, plots=False, road="autopilot")
+        run_inprocess(mission, model, None, plots=False, road="autopilot")
         t2 = time.perf_counter()
         inp_total.append(dur / (t2 - t1))
         inp_loop.append(dur / max((t2 - t1) - (t1 - t0), 1e-9))

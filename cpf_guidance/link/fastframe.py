@@ -22,7 +22,7 @@ import struct
 
 from cpf_guidance.link import cpfmav
 
-__all__ = ["AVAILABLE", "pack_unsigned", "unpack_unsigned", "FrameError"]
+__all__ = ["AVAILABLE", "FrameError", "pack_unsigned", "unpack_unsigned"]
 
 _crc16 = cpfmav.mcrf4xx
 AVAILABLE = _crc16 is not None and float(cpfmav.WIRE_PROTOCOL_VERSION) == 2.0
@@ -68,7 +68,7 @@ def pack_unsigned(msg: cpfmav.MAVLink_message, seq: int, src_system: int,
 
 
 class _Plan:
-    __slots__ = ("cls", "unpacker", "size", "crc_extra", "orders", "arrays")
+    __slots__ = ("arrays", "cls", "crc_extra", "orders", "size", "unpacker")
 
     def __init__(self, cls) -> None:
         self.cls = cls

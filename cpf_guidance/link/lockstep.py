@@ -39,7 +39,7 @@ from __future__ import annotations
 
 from cpf_guidance.link import cpfmav
 
-__all__ = ["START", "lockstep_ack", "is_lockstep_ack", "LOCKSTEP_ACK_ID"]
+__all__ = ["LOCKSTEP_ACK_ID", "START", "is_lockstep_ack", "lockstep_ack"]
 
 START = cpfmav.CPF_LOCKSTEP_FLAGS_START
 LOCKSTEP_ACK_ID = cpfmav.MAVLINK_MSG_ID_CPF_LOCKSTEP_ACK

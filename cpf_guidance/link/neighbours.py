@@ -23,11 +23,15 @@ loss/delay/duplication injector) and ``signing`` (a :class:`SigningConfig`).
 from __future__ import annotations
 
 from collections import Counter, deque
-from typing import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 from cpf_guidance.core.types import CoordMessage, Outbound, micros
 from cpf_guidance.link.codec import (
-    LinkCodec, Reject, SigningConfig, coord_from_mavlink, is_coordination,
+    LinkCodec,
+    Reject,
+    SigningConfig,
+    coord_from_mavlink,
+    is_coordination,
 )
 from cpf_guidance.link.udp import Address, DatagramSocket, TlogWriter
 

@@ -19,9 +19,10 @@ import math
 import os
 import struct
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, fields
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -30,9 +31,19 @@ from cpf_guidance.core.coordination import EventRecord
 from cpf_guidance.core.types import MessageKind
 from cpf_guidance.runfolder import AircraftTotals
 
-__all__ = ["RecordWriter", "read_records", "STATUS_COLUMNS", "status_row", "status_from_row",
-           "write_json", "read_json", "totals_to_json", "totals_from_json", "events_to_json",
-           "events_from_json"]
+__all__ = [
+    "STATUS_COLUMNS",
+    "RecordWriter",
+    "events_from_json",
+    "events_to_json",
+    "read_json",
+    "read_records",
+    "status_from_row",
+    "status_row",
+    "totals_from_json",
+    "totals_to_json",
+    "write_json",
+]
 
 _MAGIC = b"CPFREC1\n"
 _LEN = struct.Struct("<I")
@@ -51,7 +62,7 @@ class RecordWriter:
         self.columns = tuple(columns)
         self._pack = struct.Struct(f"<{len(self.columns)}d").pack
         header = json.dumps({"columns": list(self.columns), **(meta or {})}).encode()
-        self._f = open(self.path, "wb")
+        self._f = open(self.path, "wb")  # noqa: SIM115 - open for the run, closed by close()
         self._f.write(_MAGIC + _LEN.pack(len(header)) + header)
         self._f.flush()  # a process killed before its first flush still leaves a header
         self._flush_s = flush_s

@@ -33,9 +33,10 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import yaml
 
@@ -46,14 +47,19 @@ from cpf_guidance.runfolder import RunOutcome, TeamLog, summarize, write_run_fol
 from cpf_guidance.runtime import alive, spawn, stop
 from cpf_guidance.sitl import records as R
 
-__all__ = ["SessionOptions", "run_session", "assign_ports", "build_team_log",
-           "unsupported_in_sitl"]
+__all__ = [
+    "SessionOptions",
+    "assign_ports",
+    "build_team_log",
+    "run_session",
+    "unsupported_in_sitl",
+]
 
 _LIVE: list[subprocess.Popen] = []
 
 
 def _stop_all_atexit() -> None:
-    for p in list(_LIVE):
+    for p in _LIVE:
         stop(p, timeout_s=2.0)
     _LIVE.clear()
 

@@ -37,7 +37,6 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 from cpf_guidance.core.types import seconds
 from cpf_guidance.faults import FaultTimeline
@@ -122,7 +121,7 @@ class VehicleWorld:
             if u.scheme.value != "udpout":
                 raise ValueError(f"--gcs {u}: a GCS output is a udpout URL")
         self.frame_us = m.frame_us
-        self.n_frames = int(round(m.session.duration_s * 1_000_000 / self.frame_us))
+        self.n_frames = round(m.session.duration_s * 1_000_000 / self.frame_us)
         self.hosted: dict[int, Hosted] = {}
         for aid in ids:
             port = m.aircraft_by_id(aid).link.autopilot_port
@@ -303,7 +302,7 @@ class VehicleWorld:
                     self._transmit(h, datagrams)
                     h.replies = []
                 p2 = time.perf_counter()
-                if not self._wait(signals, lambda: all(h.acked_us == t_us for h in hosted),
+                if not self._wait(signals, lambda t=t_us: all(h.acked_us == t for h in hosted),
                                   self.opts.lockstep_timeout_s, t_us,
                                   f"lockstep ack for t = {seconds(t_us):g} s"):
                     return
@@ -425,6 +424,3 @@ def run_vehicle(opts: VehicleOptions) -> int:
         report.now(done=world.outcome.value, frames=world.frames_done)
     return 0
 
-
-def vehicle_ids(mission: Mission, ids: Sequence[int]) -> tuple[int, ...]:
-    return tuple(sorted(ids)) if ids else tuple(sorted(mission.ids))

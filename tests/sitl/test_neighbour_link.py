@@ -19,7 +19,7 @@ def test_lockstep_drain_holds_back_messages_of_the_current_frame_and_sorts():
     b = NeighbourLink(2, ("127.0.0.1", 0), {1: a.local_address}, lockstep=True)
     c = NeighbourLink(3, ("127.0.0.1", 0), {1: a.local_address}, lockstep=True)
     a.neighbours = {2: b.local_address, 3: c.local_address}
-    u = lambda s, t, th: CoordUpdate(s, t, th, 0.0, 0.0, 1)  # noqa: E731
+    u = lambda s, t, th: CoordUpdate(s, t, th, 0.0, 0.0, 1)
     assert c.send(20_000, [Outbound(1, u(3, 0.02, 3.0))]) == 1
     assert b.send(20_000, [Outbound(1, u(2, 0.02, 2.0)), Outbound(1, StateQuery(2, 0.02, 4))])
     b.send(30_000, [Outbound(1, u(2, 0.03, 9.0))])  # a neighbour already at frame 30 ms

@@ -11,7 +11,6 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
 from sitl_helpers import FIG3, ROOT, processes_mentioning, read_tlog, wait_no_processes
 
 from cpf_guidance.core.types import MessageKind
@@ -43,8 +42,8 @@ def test_companion_stops_and_resumes_commanding_when_a_pilot_leaves_guided(tmp_p
     between (it learns the mode from the 1 Hz HEARTBEAT), tells its neighbours it left and
     rejoined, and flies again; all as the in-process autopilot road does, bit for bit."""
     m = load_mission(FIG3, ["session.duration_s=4", "coordination.mu_m=0.01",
-                            "faults=[{t_s: 1.0, kind: leave_guided, aircraft: 1, "
-                            "duration_s: 1.5, mode: FBWA}]"])
+                            ("faults=[{t_s: 1.0, kind: leave_guided, aircraft: 1, "
+                             "duration_s: 1.5, mode: FBWA}]")])
     s = run_session(SessionOptions(m, tmp_path / "run", plots=False))
     ref, _ = run_inprocess(m, "unicycle", plots=False, road="autopilot")
     assert s["outcome"] == "completed"
@@ -161,7 +160,7 @@ def test_sitl_refuses_what_it_cannot_fly_yet(tmp_path):
     r = subprocess.run([sys.executable, "-m", "cpf_guidance", "sitl", FIG3, "--out",
                         str(tmp_path / "x"), "--set", "network.loss=0.1", "--set",
                         "faults=[{t_s: 1, kind: kill_companion, aircraft: 2}]"],
-                       capture_output=True, text=True, timeout=60, cwd=ROOT)
+                       capture_output=True, text=True, check=False, timeout=60, cwd=ROOT)
     assert r.returncode == 2
     assert "network: coordination link faults" in r.stderr and "kill_companion" in r.stderr
     assert not (tmp_path / "x").exists()

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 from sitl_helpers import FIG3, ROOT, processes_mentioning, read_tlog
@@ -60,7 +59,7 @@ def test_lockstep_is_deterministic(fig3_sessions):
 
 
 def test_run_folder_holds_plots_tlogs_and_the_session_mission(fig3_sessions):
-    base, (s, _), _ = fig3_sessions
+    base, _, _ = fig3_sessions
     run = base / "sitl0"
     assert {"trajectories.png", "coordination.png", "events.png"} <= {
         p.name for p in (run / "plots").iterdir()}
@@ -86,8 +85,8 @@ def test_mavlogdump_reads_every_tlog_of_a_run(fig3_sessions):
     tlogs = sorted((base / "sitl0" / "tlogs").glob("*.tlog"))
     tool = str(ROOT / "tools" / "mavlogdump_cpf.py")
     for t in tlogs:
-        r = subprocess.run([sys.executable, tool, "--types", "CPF_EVENT,CPF_LOCKSTEP_ACK,"
-                            "GLOBAL_POSITION_INT", str(t)], capture_output=True, text=True,
+        r = subprocess.run([sys.executable, tool, "--types",
+                            "CPF_EVENT,CPF_LOCKSTEP_ACK,GLOBAL_POSITION_INT", str(t)], capture_output=True, text=True, check=False,
                            timeout=60)
         assert r.returncode == 0, r.stderr
         if t.name.startswith("autopilot"):
@@ -96,7 +95,7 @@ def test_mavlogdump_reads_every_tlog_of_a_run(fig3_sessions):
             assert "CPF_EVENT {time_usec" in r.stdout and "theta" in r.stdout
     # pymavlink's own mavlogdump (no dialect) reads them too
     r = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types",
-                        "GLOBAL_POSITION_INT", str(tlogs[0])], capture_output=True, text=True,
+                        "GLOBAL_POSITION_INT", str(tlogs[0])], capture_output=True, text=True, check=False,
                        timeout=60)
     assert r.returncode == 0 and "GLOBAL_POSITION_INT" in r.stdout, r.stderr
 
@@ -110,12 +109,27 @@ def test_cli_sitl_exit_codes_and_summary(tmp_path):
     out = tmp_path / "run"
     r = subprocess.run([sys.executable, "-m", "cpf_guidance", "sitl", FIG3, "--out", str(out),
                         "--duration", "1", "--seed", "5", "--no-plots", "--progress"],
-                       capture_output=True, text=True, timeout=120, cwd=ROOT)
+                       capture_output=True, text=True, check=False, timeout=120, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     assert "sitl: t =" in r.stderr and "real time" in r.stderr
     s = json.loads((out / "summary.json").read_text())
     assert s["seed"] == 5 and s["transport"] == "udp" and s["duration_s"] == pytest.approx(1.0)
     bad = subprocess.run([sys.executable, "-m", "cpf_guidance", "sitl", FIG3, "--out",
                           str(tmp_path / "x"), "--set", "guidance.rate_hz=-1"],
-                         capture_output=True, text=True, timeout=60, cwd=ROOT)
+                         capture_output=True, text=True, check=False, timeout=60, cwd=ROOT)
     assert bad.returncode == 2 and "guidance.rate_hz" in bad.stderr
+
+
+def test_jsbsim_session_on_the_default_mission_equals_cpf_simulate(tmp_path):
+    """The shipped default mission (three cpfuav on JSBSim, 20 Hz): the SITL session and the
+    in-process run (autopilot road, cpf simulate's default for JSBSim) agree bit for bit."""
+    from cpf_guidance.mission import default_mission_path
+
+    m = load_mission(default_mission_path(), ["session.duration_s=5"])
+    s = run_session(SessionOptions(m, tmp_path / "sitl", plots=False))
+    ref, _ = run_inprocess(m, None, tmp_path / "inproc", plots=False)
+    assert s["model"] == ref["model"] == "jsbsim" and ref["road"] == "autopilot"
+    assert s["outcome"] == "completed"
+    assert s["aircraft"] == ref["aircraft"] and s["formation"] == ref["formation"]
+    assert (tmp_path / "sitl" / "timeseries.csv").read_bytes() == \
+        (tmp_path / "inproc" / "timeseries.csv").read_bytes()
