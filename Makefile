@@ -16,8 +16,8 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-# the shipped default mission (empty: cpf sitl's own default), the paper's Fig. 3 in a checkout without it
-MISSION ?= $(if $(wildcard mission_configs/default.yaml),,mission_configs/paper_fig3.yaml)
+# empty: cpf sitl's own default (mission_configs/default.yaml, shipped with the package)
+MISSION ?=
 
 sitl: $(STAMP)
 	$(VENV)/bin/cpf sitl $(MISSION) --out $(OUT)

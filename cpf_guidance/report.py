@@ -74,7 +74,13 @@ def draw_plots(folder: str | Path) -> list[Path]:
         a.plot(d["east_m"][0], d["north_m"][0], "o", color=line.get_color(), ms=4)
     a.set_xlabel("east (m)")
     a.set_ylabel("north (m)")
-    a.set_aspect("equal", adjustable="datalim")
+    east = np.concatenate([d["east_m"] for d in ts.values()])
+    north = np.concatenate([d["north_m"] for d in ts.values()])
+    extent = sorted([np.ptp(east), np.ptp(north)])
+    if extent[0] > 0 and extent[1] / extent[0] < 6.0:
+        a.set_aspect("equal", adjustable="datalim")
+    else:  # a long straight formation: equal axes would squeeze it into one line
+        a.set_title("(axes not to scale)", fontsize=8, loc="right")
     a.legend(fontsize=8)
     a.set_title("trajectories (solid) over the paths (dashed)", fontsize=9)
     save(fig, "trajectories.png")
