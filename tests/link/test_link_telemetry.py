@@ -183,7 +183,12 @@ def test_estimate_recovers_the_state_within_stated_bounds(
         abs(e.roll_rad - roll) <= 1e-6 and abs(math.remainder(e.yaw_rad - yaw, 2 * math.pi)) <= 1e-6
     )
     assert e.airspeed_mps == pytest.approx(aspd, rel=1e-7)
-    assert abs(e.wind_n_mps - wn) <= 1e-4 and abs(e.wind_e_mps - we) <= 1e-4
+    # WIND carries the 3-D speed and the vertical part in float32; the horizontal part is
+    # their difference of squares, so its error grows as |w|² ε32 / |w_h| (ε32 = 2^-24)
+    w2 = wn * wn + we * we + wd * wd
+    horiz = math.hypot(wn, we)
+    tol = 1e-4 + 4.0 * w2 * 2.0**-24 / max(horiz, 1e-9)
+    assert abs(e.wind_n_mps - wn) <= tol and abs(e.wind_e_mps - we) <= tol
     assert e.t_s == seconds(t_us // 1000 * 1000)
     # the float32 velocities of LOCAL_POSITION_NED, when used, are finer
     e2 = estimate_from_telemetry(
