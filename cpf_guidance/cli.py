@@ -73,7 +73,9 @@ def _print_summary(s: dict) -> None:
           f"{s['outcome']}{' — ' + s['reason'] if s['reason'] else ''}")
     print(f"  {s['duration_s']:.1f} s simulated in {s['wall_s']:.2f} s "
           f"({_num(s['real_time_factor'], '.1f')}× real time); final spread "
-          f"{_num(f['final_spread_m'], '.4g')} m, settled at {f['settle_time_s']} s")
+          f"{_num(f['final_spread_m'], '.4g')} m, "
+          + (f"settled at {f['settle_time_s']:.1f} s" if f['settle_time_s'] is not None
+             else "not settled"))
     sess = s.get("session")
     if isinstance(sess, dict) and sess.get("loop_wall_s"):
         print(f"  lockstep loop {sess['loop_wall_s']:.2f} s "

@@ -343,6 +343,9 @@ class JsbsimAircraft:
         self._dt_s = 1.0 / rate_hz
         self._seed = int(seed)
 
+        # JSBSim's debug level is process-wide and read when an FGFDMExec is built: 0 keeps
+        # its banner and load messages off stdout (which a run's output and logs are)
+        jsbsim.FGJSBBase().debug_lvl = 0
         fdm = jsbsim.FGFDMExec(str(aircraft_root()))
         fdm.set_debug_level(0)
         fdm.disable_output()
