@@ -6,6 +6,9 @@ their companion, their autopilot link or their coordination voice, and which fli
 changes a pilot makes at that frame. Times are frame times (integer µs); an event at t_s
 takes effect at the first frame at or after it, and a span [t, t + duration) covers the
 frames inside it. Both the in-process runner and the SITL session read the same timeline.
+
+:func:`network_faults` builds the mission's coordination link faults (``network``): the
+in-process bus and the SITL's receiving companions draw them from the same per-link streams.
 """
 
 from __future__ import annotations
@@ -13,9 +16,23 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from cpf_guidance.bus import LinkFaults, NetworkFaults
 from cpf_guidance.mission import Mission
 
-__all__ = ["FaultTimeline", "ModeChange"]
+__all__ = ["FaultTimeline", "ModeChange", "network_faults"]
+
+
+def network_faults(mission: Mission) -> NetworkFaults:
+    """The mission's coordination faults, all links and per link, one stream per link."""
+    def faults(spec) -> LinkFaults:
+        return LinkFaults(spec.loss, spec.delay_s, spec.jitter_s, spec.duplicate, spec.reorder)
+
+    per_link: dict[tuple[int, int], LinkFaults] = {}
+    for link in mission.network.links:
+        per_link[(link.from_id, link.to_id)] = faults(link)
+        if link.both_ways:
+            per_link[(link.to_id, link.from_id)] = faults(link)
+    return NetworkFaults(mission.frame_us, faults(mission.network), per_link, seed=mission.seed)
 
 
 @dataclass(frozen=True, slots=True)

@@ -14,11 +14,11 @@ import time
 from pathlib import Path
 from typing import Callable, Protocol
 
-from cpf_guidance.bus import InMemoryBus, LinkFaults
+from cpf_guidance.bus import InMemoryBus
 from cpf_guidance.core.agent import Agent
 from cpf_guidance.core.types import AutopilotCommand, VehicleEstimate, seconds
 from cpf_guidance.estimation import Estimator, noise_from_mission
-from cpf_guidance.faults import FaultTimeline
+from cpf_guidance.faults import FaultTimeline, network_faults
 from cpf_guidance.mission import Mission, MissionError, Problem, build_agent_params
 from cpf_guidance.models.unicycle import UnicycleParams, UnicycleState
 from cpf_guidance.models.vehicle import UnicycleVehicle
@@ -148,17 +148,9 @@ def run_inprocess(mission: Mission, model: str | None = None, out: Path | None =
 
 
 def bus_for(mission: Mission) -> InMemoryBus:
-    """The in-memory coordination network with the mission's faults, all and per link."""
-    def faults(spec) -> LinkFaults:
-        return LinkFaults(spec.loss, spec.delay_s, spec.jitter_s, spec.duplicate, spec.reorder)
-
-    per_link: dict[tuple[int, int], LinkFaults] = {}
-    for link in mission.network.links:
-        per_link[(link.from_id, link.to_id)] = faults(link)
-        if link.both_ways:
-            per_link[(link.to_id, link.from_id)] = faults(link)
-    return InMemoryBus(mission.frame_us, faults(mission.network), per_link,
-                       rng=rng(mission.seed, 0, "network"))
+    """The in-memory coordination network with the mission's faults, all and per link (one
+    seeded stream per directed link, as the SITL's receivers draw them)."""
+    return InMemoryBus(mission.frame_us, network=network_faults(mission))
 
 
 def collect_totals(log: TeamLog, aid: int, agent: Agent) -> None:
