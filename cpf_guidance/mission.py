@@ -368,6 +368,24 @@ class FaultEvent(_Strict):
     mode: Literal["FBWA", "MANUAL", "STABILIZE", "LOITER", "RTL", "CIRCLE"] = "FBWA"
 
 
+class Security(_Strict):
+    """MAVLink 2 signing of the mission's links (:mod:`cpf_guidance.security`).
+
+    ``key_file``: the file holding the mission's 32-byte secret (64 hex digits, mode 0600);
+    a relative path is relative to the mission file. ``null``: ``cpf sitl`` generates a key
+    per session; a ``cpf companion`` without one runs unsigned. When a key is known the
+    coordination links are signed, and unsigned, wrongly signed or replayed coordination
+    messages are rejected. ``sign_autopilot_link``: sign the companion ↔ autopilot link as
+    well (the autopilot must hold the same key). ``signing_epoch_unix_s``: UNIX time of the
+    session's t = 0 for the signing time stamps (``null``: ``cpf sitl`` takes the wall clock
+    at the start; a drop-in companion follows the wall clock).
+    """
+
+    key_file: Union[Annotated[str, Field(min_length=1)], None] = None
+    sign_autopilot_link: bool = False
+    signing_epoch_unix_s: Union[Annotated[int, Field(ge=1_420_070_400, lt=2**40)], None] = None
+
+
 class Session(_Strict):
     duration_s: PositiveFloat = 60.0
     lockstep: bool = True
@@ -392,6 +410,7 @@ class Mission(_Strict):
     environment: Environment = Environment()
     network: Network = Network()
     faults: list[FaultEvent] = []
+    security: Security = Security()
     session: Session = Session()
     evaluation: Evaluation = Evaluation()
 
@@ -770,6 +789,12 @@ def _semantic_problems(m: Mission) -> list[Problem]:
         if a.start.airspeed_mps is None and a.airframe == "unicycle":
             pass
     out += _link_problems(m)
+    if m.security.key_file is not None:
+        from cpf_guidance.security import KeyFileError, read_key
+        try:
+            read_key(m.security.key_file)
+        except KeyFileError as exc:
+            out.append(Problem("security.key_file", str(exc)))
     return out
 
 
@@ -837,11 +862,26 @@ def read_mission_data(path: str | FsPath) -> dict:
     return read_yaml_mapping(path, MissionError)
 
 
+def resolve_paths(data: Any, base: FsPath | None) -> Any:
+    """Mission data with its file paths (``security.key_file``) made absolute: relative to
+    ``base`` (the mission file's folder), else to the working directory."""
+    if not isinstance(data, dict):
+        return data
+    sec = data.get("security")
+    if isinstance(sec, dict) and isinstance(sec.get("key_file"), str) and sec["key_file"]:
+        p = FsPath(sec["key_file"]).expanduser()
+        if not p.is_absolute():
+            p = (base / p) if base is not None else p
+        data = {**data, "security": {**sec, "key_file": str(p.absolute())}}
+    return data
+
+
 def load_mission(path: str | FsPath, overrides: list[str] | None = None) -> Mission:
-    """Read, override and validate a mission file."""
-    data = read_mission_data(path)
+    """Read, override and validate a mission file. Paths inside the file are relative to
+    it; paths given in ``overrides`` are relative to the working directory."""
+    data = resolve_paths(read_mission_data(path), FsPath(path).parent)
     if overrides:
-        data = apply_overrides(data, overrides)
+        data = resolve_paths(apply_overrides(data, overrides), None)
     return parse_mission(data, str(path))
 
 

@@ -27,6 +27,7 @@ import math
 import re
 from collections import Counter
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from cpf_guidance.campaign.spec import (
@@ -36,7 +37,9 @@ from cpf_guidance.campaign.spec import (
     CampaignSpec,
     TeamSpec,
 )
-from cpf_guidance.mission import MissionError, Problem, parse_mission, read_mission_data
+from cpf_guidance.mission import (
+    MissionError, Problem, parse_mission, read_mission_data, resolve_paths,
+)
 from cpf_guidance.seeding import rng
 
 __all__ = ["RunSpec", "CampaignPlan", "plan_campaign", "run_key", "set_path", "build_team",
@@ -215,7 +218,7 @@ def plan_campaign(cf: CampaignFile) -> CampaignPlan:
     spec = cf.spec
     src = str(cf.path)
     try:
-        base = read_mission_data(cf.mission_path)
+        base = resolve_paths(read_mission_data(cf.mission_path), Path(cf.mission_path).parent)
     except MissionError as exc:
         raise CampaignError([Problem("mission", f"{exc.source}: {p}") for p in exc.problems],
                             src) from None

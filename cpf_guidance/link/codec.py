@@ -150,6 +150,9 @@ class SigningConfig:
         every unsigned frame is rejected.
     stale_window : how far (10 µs units) a new stream may lag our time stamp; 60 s as the
         MAVLink spec.
+    adopt_peer_time : MAVLink's rule that our time stamp never falls behind an authentic
+        one received; off in lockstep, where the time stamp follows the simulated clock only
+        (what is signed must not depend on when a datagram arrived).
     """
 
     secret_key: bytes
@@ -158,6 +161,7 @@ class SigningConfig:
     sign_outgoing: bool = True
     accept_unsigned_ids: frozenset[int] = frozenset()
     stale_window: int = 6_000_000
+    adopt_peer_time: bool = True
 
     def __post_init__(self) -> None:
         if len(self.secret_key) != 32:
@@ -378,7 +382,7 @@ class LinkCodec:
         elif timestamp + self.signing.stale_window < self._tx.signing.timestamp:
             return Reject.STALE_STREAM
         self._streams[key] = timestamp
-        if timestamp > self._tx.signing.timestamp:
+        if self.signing.adopt_peer_time and timestamp > self._tx.signing.timestamp:
             # MAVLink: a system's time stamp never falls behind any authentic one it has seen.
             self._tx.signing.timestamp = timestamp
         return None

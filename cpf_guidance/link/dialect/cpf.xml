@@ -14,7 +14,9 @@
     reproduces an in-process run bit-identically.
   - target_system 0 means broadcast (every neighbour); target_component 0 means any.
   - CPF_LOCKSTEP_ACK (24010) belongs to the lockstep SITL only (cpf_guidance/link/lockstep.py):
-    a companion's "done with frame k" signal to its autopilot stand-in.
+    a companion's "done with frame k" signal to its autopilot stand-in. CPF_LOCKSTEP_TICK
+    (24011) too: the stand-in's "frame k has begun" to a companion whose autopilot link the
+    fault timeline has cut (no telemetry reaches it, so it would have no clock).
   - Leaving and rejoining coordination are CPF_EVENT flags (CPF_EVENT_FLAGS LEAVING and
     REJOIN), not a message of their own: a leaving aircraft's last θ, v_r and sequence
     number travel with the announcement, so neighbours drop it with a consistent state.
@@ -86,6 +88,12 @@
       <field type="uint8_t" name="target_system">Autopilot (stand-in) system id.</field>
       <field type="uint8_t" name="target_component">Autopilot component id.</field>
       <field type="uint8_t" name="flags" enum="CPF_LOCKSTEP_FLAGS" display="bitmask">Kind of acknowledgement.</field>
+    </message>
+    <message id="24011" name="CPF_LOCKSTEP_TICK">
+      <description>Lockstep SITL only, a test artefact (never sent by or to a real autopilot): sent by an autopilot stand-in, in place of the frame's telemetry, to a companion whose autopilot link is cut by the mission's fault timeline. It carries no telemetry, only the frame's time, so that the companion can tell how long its autopilot has been silent in simulated time (it declares it lost after its timeout, as a real companion does by its own clock) and acknowledge the frame with CPF_LOCKSTEP_ACK.</description>
+      <field type="uint64_t" name="time_usec" units="us">Simulated time of the frame that has begun.</field>
+      <field type="uint8_t" name="target_system">Companion system id.</field>
+      <field type="uint8_t" name="target_component">Companion component id.</field>
     </message>
   </messages>
 </mavlink>
