@@ -6,12 +6,16 @@ on a companion computer (README, "Drop-in companion"). It holds three things:
 - an :class:`AutopilotLink`: one UDP socket to the autopilot (``udpout://HOST:PORT`` sends
   to the autopilot's port; ``udpin://HOST:PORT`` listens and answers the address the
   autopilot's messages come from). Only messages from the autopilot's system and component
-  id reach the guidance; others are counted.
+  id, and from the autopilot's address (udpout: the URL's; udpin: the first one heard, until
+  it has been silent for ``peer_relearn_s``), reach the guidance; others are counted.
+  Signed when the mission says ``security.sign_autopilot_link``.
 - a :class:`~cpf_guidance.link.companion_core.CompanionCore`: the stream requests, GUIDED
   engagement, the guidance agent on the autopilot's clock (GLOBAL_POSITION_INT time_boot_ms),
   the commands. It never arms, takes off or changes mode.
 - a :class:`~cpf_guidance.link.neighbours.NeighbourLink`: coordination with each neighbour
-  by explicit ``sendto`` to the address the mission gives it (``aircraft[].link``).
+  by explicit ``sendto`` to the address the mission gives it (``aircraft[].link``), signed
+  with the mission's key when it names one (``security.key_file``), with the mission's
+  coordination faults injected on receipt (``network``) and its ``silence`` faults on send.
 
 The loop blocks in ``select`` on the two sockets and a signal pipe. For every datagram from
 the autopilot it feeds each message to the core and, when a guidance step is due, drains the
@@ -22,8 +26,13 @@ commands (plus a 1 Hz HEARTBEAT, and in lockstep the CPF_LOCKSTEP_ACK last; see
 declaring a silent autopilot lost after ``autopilot_timeout_s``, log flushing), never by the
 guidance.
 
+In lockstep, a ``CPF_LOCKSTEP_TICK`` in place of telemetry (the mission cut the autopilot
+link, :mod:`cpf_guidance.link.lockstep`) gives it the time: it declares the autopilot lost
+after ``autopilot_timeout_s`` of simulated silence and acknowledges the frame.
+
 Nothing received from the network can stop it: undecodable bytes, other systems' messages,
-unknown senders and a clock that jumps back are counted and dropped. SIGINT/SIGTERM (or the
+unknown senders, unsigned or replayed frames, telemetry that gives a non-finite estimate and
+a clock that jumps back are counted and dropped. SIGINT/SIGTERM (or the
 parent process dying) end it cleanly, with its logs written.
 """
 
@@ -38,20 +47,22 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cpf_guidance.core.agent import Agent
+from cpf_guidance.faults import FaultTimeline, network_faults
 from cpf_guidance.link import cpfmav
-from cpf_guidance.link.codec import LinkCodec
+from cpf_guidance.link.codec import LinkCodec, SigningConfig
 from cpf_guidance.link.companion_core import (
     ONBOARD_COMPONENT_ID,
     CompanionConfig,
     CompanionCore,
     EngageState,
 )
-from cpf_guidance.link.lockstep import lockstep_ack
+from cpf_guidance.link.lockstep import is_lockstep_tick, lockstep_ack
 from cpf_guidance.link.neighbours import NeighbourLink
 from cpf_guidance.link.udp import Address, DatagramSocket, LinkUrl, Scheme, TlogWriter, parse_url
 from cpf_guidance.mission import Mission, build_agent_params, mission_graph
 from cpf_guidance.runfolder import TeamLog
 from cpf_guidance.runtime import JsonLines, ParentWatch, StopSignals
+from cpf_guidance.security import read_key, signing_config
 
 __all__ = [
     "AutopilotLink",
@@ -80,7 +91,8 @@ class CompanionOptions:
     autopilot_tlog: bool = True
     report_json: bool = False  # JSON progress lines on stdout (for cpf sitl)
     startup_retry_s: float = 2.0
-    autopilot_timeout_s: float = 1.0  # real time: silence after which the autopilot is lost
+    autopilot_timeout_s: float = 1.0  # silence after which the autopilot is lost
+    peer_relearn_s: float = 2.0  # udpin: a new autopilot address is taken after this silence
 
 
 def neighbour_addresses(mission: Mission, aid: int) -> dict[int, Address]:
@@ -104,18 +116,22 @@ class AutopilotLink:
 
     def __init__(self, url: str | LinkUrl, system_id: int, component_id: int,
                  autopilot_system_id: int, autopilot_component_id: int = 1,
-                 tlog: TlogWriter | None = None) -> None:
+                 tlog: TlogWriter | None = None, signing: SigningConfig | None = None,
+                 peer_relearn_s: float = 2.0) -> None:
         u = parse_url(url) if isinstance(url, str) else url
         if u.scheme not in (Scheme.UDPIN, Scheme.UDPOUT):
             raise ValueError(f"{u}: only udpin and udpout are implemented (TCP is not yet)")
         self.url = u
-        self.codec = LinkCodec(system_id, component_id)
+        self.codec = LinkCodec(system_id, component_id, signing)
         self.sock = DatagramSocket.for_url(u)
         self.peer: Address | None = self.sock.default_peer
         self.learn_peer = u.scheme is Scheme.UDPIN
+        self.peer_relearn_s = peer_relearn_s
+        self._peer_heard = 0.0  # monotonic time the peer was last heard (udpin)
         self.autopilot = (autopilot_system_id, autopilot_component_id)
         self.tlog = tlog
         self.from_others: Counter = Counter()  # message type → count
+        self.wrong_address = 0  # the autopilot's identity from another address (dropped)
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -144,10 +160,29 @@ class AutopilotLink:
                     mine.append(m)
                 else:
                     self.from_others[m.get_type()] += 1
-            if mine:
-                if self.learn_peer:
-                    self.peer = addr
-                out.append(mine)
+            if not mine:
+                continue
+            if addr != self.peer:
+                now = time.monotonic()
+                if not self.learn_peer or (self.peer is not None and
+                                           now - self._peer_heard < self.peer_relearn_s):
+                    self.wrong_address += len(mine)  # a forger, or a second autopilot
+                    continue
+                self.peer = addr
+            if self.learn_peer:
+                self._peer_heard = time.monotonic()
+            out.append(mine)
+        return out
+
+    def rejects_by_reason(self) -> dict[str, int]:
+        """What this link refused, by reason (codec rejects, others' messages bar
+        heartbeats, the autopilot's identity from a wrong address)."""
+        out = {r.value: n for r, n in self.codec.counters.rejects.items() if n}
+        others = sum(n for k, n in self.from_others.items() if k != "HEARTBEAT")
+        if others:
+            out["other_system"] = others
+        if self.wrong_address:
+            out["wrong_address"] = self.wrong_address
         return out
 
     def close(self) -> None:
@@ -181,11 +216,27 @@ class CompanionProcess:
         coord_tlog = self._tlog(tl / f"coord_{aid}.tlog") if tl else None
         ap_tlog = self._tlog(tl / f"companion_autopilot_{aid}.tlog") if (
             tl and opts.autopilot_tlog) else None
+        sec = m.security
+        self._wall0_unix_us = time.time_ns() // 1000
+        self._wall0 = time.monotonic()
+        self.signing_epoch = sec.signing_epoch_unix_s
+        key = read_key(sec.key_file) if sec.key_file is not None else None
+        if sec.sign_autopilot_link and key is None:
+            raise ValueError("security.sign_autopilot_link needs security.key_file")
+
+        def signing() -> SigningConfig | None:
+            return None if key is None else signing_config(
+                key, self.signing_epoch, lockstep=opts.lockstep, now_unix_us=self._wall0_unix_us)
+
         self.autopilot = AutopilotLink(opts.autopilot_url, aid, ONBOARD_COMPONENT_ID,
                                        self.cfg.target_system, opts.autopilot_component_id,
-                                       ap_tlog)
+                                       ap_tlog, signing() if sec.sign_autopilot_link else None,
+                                       opts.peer_relearn_s)
         self.neighbours = NeighbourLink(aid, bind, neighbours, component_id=ONBOARD_COMPONENT_ID,
-                                        lockstep=opts.lockstep, tlog=coord_tlog)
+                                        lockstep=opts.lockstep, tlog=coord_tlog,
+                                        signing=signing(), faults=network_faults(m))
+        self.timeline = FaultTimeline(m)
+        self.ticks = 0
         self.status = None
         if opts.log_dir is not None:
             from cpf_guidance.sitl.records import STATUS_COLUMNS, RecordWriter
@@ -206,6 +257,27 @@ class CompanionProcess:
         self._tlogs.append(w)
         return w
 
+    # ------------------------------------------------------------------ sending
+    def _signing_clock(self, t_us: int) -> None:
+        """Signing time stamps follow the session clock (epoch + autopilot time), or the wall
+        clock when the mission gives no epoch (next to a real autopilot)."""
+        if self.signing_epoch is None:
+            t_us = int((time.monotonic() - self._wall0) * 1e6)
+        self.autopilot.codec.advance_signing_clock(t_us)
+        self.neighbours.codec.advance_signing_clock(t_us)
+
+    def _send_coord(self, t_us: int, outbound) -> int:
+        """Coordination datagrams of the frame at ``t_us`` (none while silenced)."""
+        if not outbound:
+            return 0
+        if self.timeline.silenced(self.aid, t_us):
+            self.neighbours.silence(outbound)
+            return 0
+        return self.neighbours.send(t_us, outbound)
+
+    def _send_autopilot(self, t_us: int, msgs) -> bool:
+        return self.autopilot.send(t_us, msgs)
+
     # ------------------------------------------------------------------ messages
     def _heartbeat(self) -> cpfmav.MAVLink_message:
         return cpfmav.MAVLink_heartbeat_message(
@@ -217,7 +289,8 @@ class CompanionProcess:
         if self.opts.lockstep:
             msgs.append(lockstep_ack(0, self.cfg.target_system, self.cfg.autopilot_component_id,
                                      start=True))
-        if self.autopilot.send(self.t_us, msgs):
+        self._signing_clock(self.t_us)
+        if self._send_autopilot(self.t_us, msgs):
             self._startup_wall = now
 
     def _housekeeping(self, now: float) -> None:
@@ -233,7 +306,8 @@ class CompanionProcess:
             # the autopilot's clock has stopped with it: extrapolate it by the wall clock
             t_us = self.t_us + int((now - self._last_gpi_wall) * 1e6)
             lost = core.autopilot_lost(t_us)
-            self.neighbours.send(t_us, lost.to_neighbours)
+            self._signing_clock(t_us)
+            self._send_coord(t_us, lost.to_neighbours)
             print(f"cpf companion: aircraft {self.aid}: autopilot silent for "
                   f"{now - self._last_gpi_wall:.1f} s, not commanding", file=sys.stderr)
         if self._streaming and not self.opts.lockstep and self._last_gpi_wall is not None \
@@ -245,11 +319,18 @@ class CompanionProcess:
             self._startup(now)
         if not self.opts.lockstep and now - self._last_hb_wall >= 1.0:
             self._last_hb_wall = now
-            self.autopilot.send(self.t_us, [self._heartbeat()])
+            self._signing_clock(self.t_us)
+            self._send_autopilot(self.t_us, [self._heartbeat()])
 
-    def _feed(self, msgs: list[cpfmav.MAVLink_message], now: float) -> None:
+    def _feed(self, msgs: list[cpfmav.MAVLink_message], now: float) -> int | None:
+        """Feed a datagram's messages to the core; the time of a lockstep tick, if any."""
         core = self.core
+        tick = None
         for m in msgs:
+            if is_lockstep_tick(m):
+                if self.opts.lockstep:
+                    tick = int(m.time_usec)
+                continue
             if m.get_msgId() == _GPI:
                 last = core.last_step_ms
                 if last is not None and m.time_boot_ms < last:
@@ -259,6 +340,19 @@ class CompanionProcess:
                 self._streaming = self._startup_wall is not None  # at the rates we asked
                 self._last_gpi_wall = now
             core.on_autopilot(m)
+        return tick
+
+    def _tick(self, t_us: int) -> None:
+        """Lockstep, autopilot link cut: frame ``t_us`` without telemetry (see
+        :mod:`cpf_guidance.link.lockstep`); as the in-process road's companion does."""
+        self.ticks += 1
+        self._signing_clock(t_us)
+        n = 0
+        if t_us - self.t_us >= int(round(self.opts.autopilot_timeout_s * 1e6)):
+            lost = self.core.autopilot_lost(t_us)
+            n = self._send_coord(t_us, lost.to_neighbours)
+        self._send_autopilot(t_us, [lockstep_ack(t_us, self.cfg.target_system,
+                                                 self.cfg.autopilot_component_id, coord_sent=n)])
 
     def _step(self) -> None:
         core = self.core
@@ -270,7 +364,8 @@ class CompanionProcess:
         if self.status is not None:
             from cpf_guidance.sitl.records import status_row
             self.status.write(status_row(t_us, step.status))
-        n = self.neighbours.send(t_us, step.to_neighbours)
+        self._signing_clock(t_us)
+        n = self._send_coord(t_us, step.to_neighbours)
         out = list(step.to_autopilot)
         if t_us >= self.next_heartbeat_us:
             out.append(self._heartbeat())
@@ -278,7 +373,7 @@ class CompanionProcess:
         if self.opts.lockstep:
             out.append(lockstep_ack(t_us, self.cfg.target_system,
                                     self.cfg.autopilot_component_id, coord_sent=n))
-        self.autopilot.send(t_us, out)
+        self._send_autopilot(t_us, out)
         if self.report is not None:
             self.report.maybe(aircraft=self.aid, t_us=t_us, state=step.state.value,
                               events=self.agent.coord.counters.events)
@@ -302,9 +397,11 @@ class CompanionProcess:
             if ap in ready:
                 now = time.monotonic()
                 for msgs in ap.receive(self.t_us):
-                    self._feed(msgs, now)
+                    tick = self._feed(msgs, now)
                     if self.core.step_due:
                         self._step()
+                    elif tick is not None:
+                        self._tick(tick)
         if signals.signum is not None:
             self.stopped_by = f"signal {signals.signum}"
 
@@ -331,18 +428,23 @@ class CompanionProcess:
                 "acks": {f"{cmd}:{res}": n for (cmd, res), n in sorted(c.acks.items())},
                 "dropped_before_engage": c.dropped_before_engage,
                 "clock_backwards": self.clock_backwards,
+                "invalid_telemetry": c.invalid_telemetry, "ticks": self.ticks,
             },
             "autopilot_link": {
                 "frames_in": ap.codec.counters.frames_in, "frames_out": ap.codec.counters.frames_out,
                 "rejected": ap.codec.counters.rejected,
-                "rejects": {r.value: n for r, n in ap.codec.counters.rejects.items()},
+                "rejects": ap.rejects_by_reason(),
                 "from_others": dict(ap.from_others), "send_errors": ap.sock.send_errors,
+                "signed": ap.codec.signing is not None,
+                "kernel_drops": ap.sock.kernel_drops(),
             },
             "coordination_link": {
                 "sent": nl.sent, "received": nl.received, "late": nl.late,
                 "overflow": nl.overflow, "rejected": nl.rejected,
                 "rejects": nl.rejects_by_reason(), "send_errors": nl.sock.send_errors,
-                "address": list(nl.local_address),
+                "address": list(nl.local_address), "signed": nl.codec.signing is not None,
+                "silenced": nl.silenced, "lost": nl.lost, "duplicated": nl.duplicated,
+                "kernel_drops": nl.sock.kernel_drops(),
             },
         }
 

@@ -214,12 +214,21 @@ def summarize(log: TeamLog, *, model: str, transport: str, wall_s: float,
             "events": sum(a["events"] for a in aircraft),
             "messages_sent": sum(a["messages_sent"] for a in aircraft),
             "messages_rejected": sum(a["messages_rejected"] for a in aircraft),
+            "rejected_by_reason": _sum_counts(a["rejected_by_reason"] for a in aircraft),
         },
         "aircraft": aircraft,
     }
     if extra:
         summary.update(extra)
     return _jsonable(summary)
+
+
+def _sum_counts(counts: Iterable[dict[str, int]]) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for c in counts:
+        for k, n in c.items():
+            out[k] = out.get(k, 0) + n
+    return dict(sorted(out.items()))
 
 
 def _jsonable(x: Any) -> Any:

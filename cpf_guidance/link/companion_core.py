@@ -22,6 +22,7 @@ against the same autopilot stand-in without sockets, so both fly with the same n
 from __future__ import annotations
 
 import enum
+import math
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -100,6 +101,13 @@ class CompanionCounters:
     mode_changes: list[tuple[int, int]] = field(default_factory=list)  # (t_us, custom_mode)
     autopilot_lost: list[int] = field(default_factory=list)  # t_us of each loss
     autopilot_back: list[int] = field(default_factory=list)  # t_us of each recovery
+    invalid_telemetry: int = 0  # steps skipped: the telemetry gave a non-finite estimate
+
+
+def _finite_estimate(est) -> bool:
+    return math.isfinite(est.north_m + est.east_m + est.alt_m + est.vn_mps + est.ve_mps
+                         + est.airspeed_mps + est.roll_rad + est.yaw_rad + est.wind_n_mps
+                         + est.wind_e_mps)
 
 
 class CompanionCore:
@@ -211,11 +219,21 @@ class CompanionCore:
             out = self.agent.reengage(t_s)
         self.state = EngageState.ENGAGED
         self._ever_engaged = True
-        est = estimate_from_telemetry(
-            self._gpi, self._att, self._hud, self._wind, self._lpn,
-            origin_lat_deg=self.cfg.origin_lat_deg, origin_lon_deg=self.cfg.origin_lon_deg,
-            origin_alt_m=self.cfg.origin_alt_m)
+        try:
+            est = estimate_from_telemetry(
+                self._gpi, self._att, self._hud, self._wind, self._lpn,
+                origin_lat_deg=self.cfg.origin_lat_deg, origin_lon_deg=self.cfg.origin_lon_deg,
+                origin_alt_m=self.cfg.origin_alt_m)
+        except (ValueError, OverflowError):  # e.g. an infinite wind direction
+            est = None
+        if est is None or not _finite_estimate(est):
+            # never fly on NaN: hold, say nothing (the autopilot lapses to loiter in 3 s)
+            self.counters.invalid_telemetry += 1
+            return CompanionStep(t_us, (), tuple(out), None, self.state)
         cmd, more = self.agent.step(t_s, est, inbox)
+        if not math.isfinite(cmd.roll_rad + cmd.airspeed_mps + cmd.altitude_m):
+            self.counters.invalid_telemetry += 1
+            return CompanionStep(t_us, (), tuple(out + more), None, self.state)
         out += more
         ts, tc = self.cfg.target_system, self.cfg.autopilot_component_id
         to_ap.append(set_attitude_target_roll(cmd.roll_rad, self._gpi.time_boot_ms, ts, tc))

@@ -31,18 +31,38 @@ other direction exact. This is the in-process bus's rule (delivered at k+1, sort
 same events bit for bit. A message arriving late (stamped before t_{k−1} without any
 injected delay) is counted as ``late`` by the receiver.
 
-Without lockstep (a real ArduPlane, or ``cpf vehicle --realtime``) no ack is ever sent, and
-the companion uses coordination messages as they arrive.
+Faults of the mission's timeline (:class:`~cpf_guidance.faults.FaultTimeline`), as the
+in-process autopilot road flies them:
+
+- ``kill_companion`` at frame K: from K on the stand-in sends that companion nothing, waits
+  for no ack of it and flies on with no commands (lapsing to its GUIDED loiter after 3 s);
+  it reports the kill to the session, which stops the process (SIGTERM: from the others'
+  side a crash, but the process still writes its logs). The companion's last step is K − 1.
+- ``autopilot_link_cut`` on [S, E): the stand-in sends the companion no telemetry and
+  applies none of its commands. Without telemetry a lockstep companion has no clock, so
+  instead the stand-in sends it ``CPF_LOCKSTEP_TICK(time_usec=t_k)`` (with the replies it
+  still owed from frame S − 1, on the first cut frame): a lockstep artefact that carries
+  no telemetry. On a tick the companion declares its autopilot lost once
+  ``t_k − (its last telemetry) ≥ 1 s`` (sending LEAVING to its neighbours first, like a
+  frame's coordination), then acknowledges the frame with ``CPF_LOCKSTEP_ACK(t_k)`` alone.
+  From E on telemetry flows again and the companion resumes.
+- ``silence``: the companion sends no coordination datagram in the span (counted).
+
+Without lockstep (a real ArduPlane, or ``cpf vehicle --realtime``) no ack or tick is ever
+sent, and the companion uses coordination messages as they arrive; a cut link is silence,
+and the companion's own wall clock declares the autopilot lost.
 """
 
 from __future__ import annotations
 
 from cpf_guidance.link import cpfmav
 
-__all__ = ["LOCKSTEP_ACK_ID", "START", "is_lockstep_ack", "lockstep_ack"]
+__all__ = ["LOCKSTEP_ACK_ID", "LOCKSTEP_TICK_ID", "START", "is_lockstep_ack",
+           "is_lockstep_tick", "lockstep_ack", "lockstep_tick"]
 
 START = cpfmav.CPF_LOCKSTEP_FLAGS_START
 LOCKSTEP_ACK_ID = cpfmav.MAVLINK_MSG_ID_CPF_LOCKSTEP_ACK
+LOCKSTEP_TICK_ID = cpfmav.MAVLINK_MSG_ID_CPF_LOCKSTEP_TICK
 
 
 def lockstep_ack(t_us: int, target_system: int, target_component: int = 1, *,
@@ -55,3 +75,13 @@ def lockstep_ack(t_us: int, target_system: int, target_component: int = 1, *,
 
 def is_lockstep_ack(msg: cpfmav.MAVLink_message) -> bool:
     return msg.get_msgId() == LOCKSTEP_ACK_ID
+
+
+def lockstep_tick(t_us: int, target_system: int, target_component: int = 191
+                  ) -> cpfmav.MAVLink_message:
+    """``CPF_LOCKSTEP_TICK``: frame ``t_us`` has begun (to a companion whose link is cut)."""
+    return cpfmav.MAVLink_cpf_lockstep_tick_message(t_us, target_system, target_component)
+
+
+def is_lockstep_tick(msg: cpfmav.MAVLink_message) -> bool:
+    return msg.get_msgId() == LOCKSTEP_TICK_ID

@@ -198,6 +198,25 @@ class DatagramSocket:
             out.append(item)
         return out
 
+    def kernel_drops(self) -> int | None:
+        """Datagrams the kernel dropped on this socket (receive buffer full), from
+        /proc/net/udp(6); None where that is not available (not Linux, closed)."""
+        try:
+            inode = os.fstat(self._sock.fileno()).st_ino
+        except (OSError, ValueError):
+            return None
+        for table in ("/proc/net/udp", "/proc/net/udp6"):
+            try:
+                with open(table) as f:
+                    next(f)
+                    for line in f:
+                        cols = line.split()
+                        if len(cols) >= 13 and cols[9] == str(inode):
+                            return int(cols[12])
+            except (OSError, StopIteration, ValueError):
+                continue
+        return None
+
     def close(self) -> None:
         self._sock.close()
 

@@ -1,8 +1,11 @@
 """The SITL session (``cpf sitl``): stand-ins and companions as OS processes over MAVLink/UDP.
 
-1. Ports: every ``aircraft[].link`` port left ``null`` is given a free UDP port on loopback
-   (never assumed); the mission with the ports filled in is written to
-   ``DIR/session_mission.yaml``, and that file is what every child loads.
+1. Ports and keys: every ``aircraft[].link`` port left ``null`` is given a free UDP port on
+   loopback (never assumed); without ``security.key_file`` a fresh signing key is written
+   to ``DIR/session.key`` (mode 0600), and without ``security.signing_epoch_unix_s`` the
+   wall clock at the start becomes the signing epoch; the mission with all that filled in
+   is written to ``DIR/session_mission.yaml``, and that file is what every child loads (so
+   every coordination link of a session is signed).
 2. Children (``sys.executable -m cpf_guidance ...``, each in its own process group, each
    killed by the kernel if the session dies): one ``cpf vehicle`` hosting every stand-in,
    started first and waited for (it binds its ports), then one ``cpf companion`` per
@@ -11,13 +14,18 @@
 3. Supervision: a progress line on stderr (simulated time, real-time factor, events); the
    session ends when the vehicle process finishes (completed, or an aircraft failed), or on
    Ctrl-C / SIGTERM (INTERRUPTED), a child exiting early (CHILD_DIED), or ``timeout_s`` of
-   wall time (TIMEOUT). Every child is then stopped: SIGTERM to its group, SIGKILL after a
+   wall time (TIMEOUT). A ``kill_companion`` fault: when the vehicle process reports that
+   it has reached the kill's frame (it no longer talks to that companion), the session
+   sends the companion SIGTERM; that exit is expected. Every child is then stopped: SIGTERM to its group, SIGKILL after a
    grace period; an ``atexit`` hook does the same if anything escapes.
 4. The run folder: the in-process :class:`~cpf_guidance.runfolder.TeamLog` is rebuilt from
    what the processes logged (truth per frame from the vehicle process, AgentStatus per
    frame and counters and events from each companion) and goes through the same
    :func:`~cpf_guidance.runfolder.summarize` and :func:`write_run_folder` as ``cpf simulate``,
-   with ``transport: "udp"``. ``DIR/tlogs/`` holds ``autopilot_<id>.tlog`` (every frame
+   with ``transport: "udp"``. Every process's rejects land in ``aircraft[].rejected_by_reason``
+   of the aircraft whose port received them: the guard's and the coordinator's as they are,
+   the coordination link's as ``link_*``, the companion's autopilot link's as
+   ``autopilot_link_*``, the stand-in's as ``vehicle_*``. ``DIR/tlogs/`` holds ``autopilot_<id>.tlog`` (every frame
    of each autopilot link, both ways, as the stand-in saw it) and ``coord_<id>.tlog`` (each
    companion's coordination traffic, both ways), stamped with simulated time.
 """
@@ -45,6 +53,7 @@ from cpf_guidance.link.udp import find_free_udp_ports
 from cpf_guidance.mission import Mission, parse_mission
 from cpf_guidance.runfolder import RunOutcome, TeamLog, summarize, write_run_folder
 from cpf_guidance.runtime import alive, spawn, stop
+from cpf_guidance.security import write_key
 from cpf_guidance.sitl import records as R
 
 __all__ = [
@@ -84,17 +93,27 @@ class SessionOptions:
 
 
 def unsupported_in_sitl(mission: Mission) -> list[str]:
-    """What of the mission the SITL cannot fly yet (issue 5: faults over UDP), one line each."""
-    out = []
-    n = mission.network
-    fields = ("loss", "delay_s", "jitter_s", "duplicate", "reorder")
-    if any(getattr(n, f) for f in fields) or n.links:
-        out.append("network: coordination link faults are injected in process only so far "
-                   "(cpf simulate); the SITL's links are perfect")
-    for k, e in enumerate(mission.faults):
-        if e.kind != "leave_guided":
-            out.append(f"faults[{k}]: {e.kind} is flown in process only so far (cpf simulate)")
-    return out
+    """What of the mission the SITL cannot fly, one line each: nothing any more (the
+    network faults and the whole fault timeline fly over UDP since issue 5)."""
+    return []
+
+
+def secure(mission: Mission, out: Path) -> Mission:
+    """The mission with a signing key (``out/session.key``, fresh, mode 0600, unless the
+    mission names one) and a signing epoch (the wall clock now, unless set)."""
+    sec = mission.security
+    update = {}
+    if sec.key_file is None:
+        key_path = out / "session.key"
+        write_key(key_path)
+        update["key_file"] = str(key_path.resolve())
+    if sec.signing_epoch_unix_s is None:
+        update["signing_epoch_unix_s"] = int(time.time())
+    if not update:
+        return mission
+    data = mission.model_dump(mode="json", by_alias=True)
+    data["security"] = {**data["security"], **update}
+    return parse_mission(data, "session mission")
 
 
 def assign_ports(mission: Mission, host: str = "127.0.0.1") -> Mission:
@@ -104,7 +123,7 @@ def assign_ports(mission: Mission, host: str = "127.0.0.1") -> Mission:
     taken = {a.link.autopilot_port for a in mission.aircraft} | {
         a.link.coordination_port for a in mission.aircraft}
     free = [p for p in find_free_udp_ports(need + len(taken), host) if p not in taken][:need]
-    data = mission.model_dump(mode="json")
+    data = mission.model_dump(mode="json", by_alias=True)
     for a in data["aircraft"]:
         link = a.setdefault("link", {})
         if link.get("autopilot_port") is None:
@@ -124,6 +143,7 @@ class _Child:
         self._buf = b""
         self.last: dict[str, Any] = {}
         self.reports: list[dict[str, Any]] = []
+        self.kills: list[dict[str, Any]] = []  # the vehicle's kill_companion reports
 
     def fileno(self) -> int:
         assert self.proc.stdout is not None
@@ -143,6 +163,9 @@ class _Child:
             try:
                 d = json.loads(line)
             except ValueError:
+                continue
+            if "kill" in d:
+                self.kills.append(d)
                 continue
             self.last.update(d)
             if "ready" in d or "done" in d:
@@ -186,9 +209,10 @@ def run_session(opts: SessionOptions) -> dict[str, Any]:
     for stale in list(logs.glob("*.rec")) + list(logs.glob("*.json")):
         stale.unlink()
     model = opts.model or opts.mission.model.default
-    mission = assign_ports(opts.mission, opts.host)
+    mission = secure(assign_ports(opts.mission, opts.host), out)
     session_mission = out / "session_mission.yaml"
-    session_mission.write_text(yaml.safe_dump(mission.model_dump(mode="json"), sort_keys=False))
+    session_mission.write_text(yaml.safe_dump(mission.model_dump(mode="json", by_alias=True),
+                                              sort_keys=False))
     wall0 = time.perf_counter()
     py = [sys.executable, "-m", "cpf_guidance"]
     vehicle_argv = [*py, "vehicle", str(session_mission), "--model", model,
@@ -200,6 +224,7 @@ def run_session(opts: SessionOptions) -> dict[str, Any]:
     if opts.profile_dir is not None:
         vehicle_argv += ["--profile", str(Path(opts.profile_dir) / "vehicle.prof")]
     children: list[_Child] = []
+    killed: dict[str, float] = {}  # companion name → simulated time of its kill
     outcome, reason = RunOutcome.COMPLETED, ""
     old_term = signal.signal(signal.SIGTERM, _raise_interrupted)
     vehicle: _Child | None = None
@@ -221,13 +246,13 @@ def run_session(opts: SessionOptions) -> dict[str, Any]:
                         argv += ["--profile", str(Path(opts.profile_dir) / f"companion_{a.id}.prof")]
                     children.append(_Child(f"companion_{a.id}", argv, logs,
                                            batch=not opts.realtime))
-                outcome, reason = _supervise(vehicle, children, mission, opts, wall0)
+                outcome, reason = _supervise(vehicle, children, mission, opts, wall0, killed)
         except (KeyboardInterrupt, _Interrupted):
             outcome, reason = RunOutcome.INTERRUPTED, "interrupted (Ctrl-C or SIGTERM)"
         finally:
             previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # let the clean-up finish
             try:
-                codes = _stop_children(children, opts.stop_grace_s)
+                codes = _stop_children(children, opts.stop_grace_s, frozenset(killed))
             finally:
                 signal.signal(signal.SIGINT, previous)
     finally:
@@ -235,7 +260,7 @@ def run_session(opts: SessionOptions) -> dict[str, Any]:
     if opts.progress:
         sys.stderr.write("\n")
     wall_s = time.perf_counter() - wall0
-    return _write_results(out, mission, model, opts, outcome, reason, wall_s, codes)
+    return _write_results(out, mission, model, opts, outcome, reason, wall_s, codes, killed)
 
 
 def _wait_ready(vehicle: _Child, timeout_s: float) -> tuple[RunOutcome, str]:
@@ -255,8 +280,27 @@ def _wait_ready(vehicle: _Child, timeout_s: float) -> tuple[RunOutcome, str]:
     return RunOutcome.COMPLETED, ""
 
 
+def _kill_companions(vehicle: _Child, children: list[_Child], killed: dict[str, float]
+                     ) -> None:
+    """The vehicle reached a kill_companion fault's frame: stop that companion (SIGTERM)."""
+    by_name = {c.name: c for c in children}
+    while vehicle.kills:
+        d = vehicle.kills.pop(0)
+        name = f"companion_{d['kill']}"
+        c = by_name.get(name)
+        if c is None or name in killed:
+            continue
+        killed[name] = seconds(int(d.get("t_us", 0)))
+        if c.running:
+            try:
+                os.killpg(c.proc.pid, signal.SIGTERM)
+            except (ProcessLookupError, PermissionError):
+                pass
+
+
 def _supervise(vehicle: _Child, children: list[_Child], mission: Mission,
-               opts: SessionOptions, wall0: float) -> tuple[RunOutcome, str]:
+               opts: SessionOptions, wall0: float, killed: dict[str, float]
+               ) -> tuple[RunOutcome, str]:
     duration_s = mission.session.duration_s
     last_line = 0.0
     while True:
@@ -264,11 +308,13 @@ def _supervise(vehicle: _Child, children: list[_Child], mission: Mission,
                                     0.1)
         for c in ready:
             c.read()
+        _kill_companions(vehicle, children, killed)
         if "done" in vehicle.last or not vehicle.running:
             vehicle.read()
+            _kill_companions(vehicle, children, killed)
             return _vehicle_outcome(vehicle)
         for c in children:
-            if c is not vehicle and not c.running:
+            if c is not vehicle and not c.running and c.name not in killed:
                 c.read()
                 return RunOutcome.CHILD_DIED, (f"{c.name} exited with code "
                                                f"{c.proc.returncode}: {c.stderr_tail()}")
@@ -305,12 +351,14 @@ def _progress(vehicle: _Child, children: list[_Child], duration_s: float) -> Non
     sys.stderr.flush()
 
 
-def _stop_children(children: Sequence[_Child], grace_s: float) -> dict[str, int]:
-    """SIGTERM once to every child still running (a vehicle that reported its end is left to
-    exit by itself), then wait; SIGKILL what is left after ``grace_s``. One SIGTERM only: a
+def _stop_children(children: Sequence[_Child], grace_s: float,
+                   skip: frozenset[str] = frozenset()) -> dict[str, int]:
+    """SIGTERM once to every child still running (a vehicle that reported its end, and the
+    companions already sent theirs (``skip``, killed by a fault), are left to exit by
+    themselves), then wait; SIGKILL what is left after ``grace_s``. One SIGTERM only: a
     second one could reach a child in interpreter shutdown, where it would kill it."""
     for c in children:
-        if c.running and not (c.name == "vehicle" and "done" in c.last):
+        if c.running and not (c.name == "vehicle" and "done" in c.last) and c.name not in skip:
             try:
                 os.killpg(c.proc.pid, signal.SIGTERM)
             except (ProcessLookupError, PermissionError):
@@ -327,10 +375,22 @@ def _stop_children(children: Sequence[_Child], grace_s: float) -> dict[str, int]
 
 
 # --------------------------------------------------------------------------- the run folder
+def _add_rejects(tot, prefix: str, by_reason: dict[str, int]) -> None:
+    """Rejects of one link, counted in an aircraft's totals under ``prefix``."""
+    for k, n in by_reason.items():
+        if n:
+            key = f"{prefix}{k}"
+            tot.rejected_by_reason[key] = tot.rejected_by_reason.get(key, 0) + n
+            tot.messages_rejected += n
+
+
 def build_team_log(mission: Mission, logs: Path) -> tuple[TeamLog, dict[str, Any]]:
-    """The TeamLog of a session from its processes' logs, and what was missing."""
+    """The TeamLog of a session from its processes' logs, and what was missing.
+
+    Every reject of every process lands in the aircraft's totals (see the module)."""
     log = TeamLog(mission)
     missing: dict[str, Any] = {}
+    vres = R.read_json(logs / "vehicle.json") or {}
     for a in mission.aircraft:
         aid = a.id
         truth_path = logs / f"truth_{aid}.rec"
@@ -354,24 +414,32 @@ def build_team_log(mission: Mission, logs: Path) -> tuple[TeamLog, dict[str, Any
         res = R.read_json(logs / f"companion_{aid}.json")
         if res is None:
             missing[f"companion_{aid}"] = "no result (process killed?)"
-            continue
-        log.totals[aid] = R.totals_from_json(res["totals"])
-        log.totals[aid].extra.update(res.get("extra", {}))
-        log.events[aid] = R.events_from_json(res["events"])
-        link = res.get("coordination_link", {})
-        by_reason = link.get("rejects", {})
-        if by_reason:  # rejected on the wire, before the coordinator saw them
-            tot = log.totals[aid]
-            for k, n in by_reason.items():
-                tot.rejected_by_reason[f"link_{k}"] = tot.rejected_by_reason.get(
-                    f"link_{k}", 0) + n
-            tot.messages_rejected += sum(by_reason.values())
+        else:
+            log.totals[aid] = R.totals_from_json(res["totals"])
+            log.totals[aid].extra.update(res.get("extra", {}))
+            log.events[aid] = R.events_from_json(res["events"])
+            # rejected on the wire, before the coordinator saw them
+            _add_rejects(log.totals[aid], "link_",
+                         res.get("coordination_link", {}).get("rejects", {}))
+            _add_rejects(log.totals[aid], "autopilot_link_",
+                         res.get("autopilot_link", {}).get("rejects", {}))
+        _add_rejects(log.totals[aid], "vehicle_",
+                     vres.get("aircraft", {}).get(str(aid), {}).get("rejects", {}))
     return log, missing
+
+
+def _kernel_drops(companions: dict[str, Any], vres: dict[str, Any]) -> int | None:
+    """Datagrams the kernel dropped on any socket of the session (full receive buffers);
+    None if unknown. Zero means every datagram sent on loopback was received."""
+    counts = [c[link].get("kernel_drops") for c in companions.values()
+              for link in ("coordination_link", "autopilot_link")]
+    counts += [a.get("kernel_drops") for a in vres.get("aircraft", {}).values()]
+    return None if not counts or any(n is None for n in counts) else sum(counts)
 
 
 def _write_results(out: Path, mission: Mission, model: str, opts: SessionOptions,
                    outcome: RunOutcome, reason: str, wall_s: float,
-                   codes: dict[str, int]) -> dict[str, Any]:
+                   codes: dict[str, int], killed: dict[str, float]) -> dict[str, Any]:
     logs = out / "logs"
     log, missing = build_team_log(mission, logs)
     vres = R.read_json(logs / "vehicle.json") or {}
@@ -404,8 +472,18 @@ def _write_results(out: Path, mission: Mission, model: str, opts: SessionOptions
         "companions": companions,
         "late_coordination": sum(c["coordination_link"].get("late", 0)
                                  for c in companions.values()),
+        "killed": {k.removeprefix("companion_"): t for k, t in killed.items()},
+        "signed": {"coordination": all(c["coordination_link"].get("signed", False)
+                                       for c in companions.values()),
+                   "autopilot_link": mission.security.sign_autopilot_link},
+        "kernel_drops": _kernel_drops(companions, vres),
     }
+    links = [c["coordination_link"] for c in companions.values()]
+    network = {"sent": sum(c.get("sent", 0) + c.get("silenced", 0) for c in links),
+               "lost": sum(c.get("lost", 0) + c.get("silenced", 0) for c in links),
+               "duplicated": sum(c.get("duplicated", 0) for c in links)}
     summary = summarize(log, model=model, transport="udp", wall_s=wall_s, outcome=outcome,
-                        reason=reason, extra={"road": "autopilot", "session": session})
+                        reason=reason, extra={"road": "autopilot", "network": network,
+                                              "session": session})
     write_run_folder(out, log, summary, plots=opts.plots)
     return summary

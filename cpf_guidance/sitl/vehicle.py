@@ -8,7 +8,12 @@ its own system id (the aircraft id). Vehicles come from
 
 Who is talked to, per aircraft:
 - the companion: the address its messages (system id = the aircraft id, any component but
-  the autopilot's) come from; only its commands are obeyed (the endpoint's rule);
+  the autopilot's) come from; only its commands are obeyed (the endpoint's rule). The
+  address is pinned: in lockstep by the companion's START datagram, for the whole session;
+  in real time by the first datagram, until it has been silent for ``relearn_s`` (a
+  restarted companion). The companion's identity from any other address is counted
+  (``wrong_address``) and dropped. With ``security.sign_autopilot_link`` the link is signed
+  and unsigned, wrongly signed or replayed frames are rejected by the codec;
 - mirrors: fixed outputs given with ``--gcs URL`` (like ArduPilot's ``--out``/SERIALn UDP
   client), and any other peer that sends this port a HEARTBEAT (like ArduPilot answering a
   GCS). They get the same datagrams as the companion; what they send is counted, never
@@ -24,13 +29,22 @@ tick, sleep until it.
 In a real-time session the clock starts once every companion has sent something
 (``--wait-companions``); alone, ``cpf vehicle --realtime`` starts at once, as an autopilot.
 
-A pilot: the mission's ``leave_guided`` faults (:class:`~cpf_guidance.faults.FaultTimeline`)
-switch an aircraft's mode at the first frame at or after their time, before its telemetry,
-exactly as the in-process autopilot road does.
+The mission's fault timeline (:class:`~cpf_guidance.faults.FaultTimeline`), exactly as the
+in-process autopilot road flies it (:mod:`cpf_guidance.link.lockstep` has the protocol):
+- a pilot: ``leave_guided`` switches an aircraft's mode at the first frame at or after its
+  time, before its telemetry;
+- ``kill_companion``: from that frame on the companion is sent nothing and waited for no
+  more; the stand-in flies on without commands (loiter 3 s later); the kill is reported on
+  stdout (``{"kill": id}``) for the session, which stops the process;
+- ``autopilot_link_cut``: for the span the companion's traffic is dropped both ways; in
+  lockstep it gets a ``CPF_LOCKSTEP_TICK`` per frame instead of telemetry, and its ack
+  (with nothing else) is still waited for.
+Mirrors (a GCS) still get every aircraft's telemetry.
 """
 
 from __future__ import annotations
 
+import enum
 import math
 import select
 import time
@@ -43,11 +57,12 @@ from cpf_guidance.faults import FaultTimeline
 from cpf_guidance.link import cpfmav
 from cpf_guidance.link.arduplane import PlaneMode
 from cpf_guidance.link.codec import LinkCodec
-from cpf_guidance.link.lockstep import START, is_lockstep_ack
+from cpf_guidance.link.lockstep import START, is_lockstep_ack, lockstep_tick
 from cpf_guidance.link.udp import Address, DatagramSocket, TlogWriter, parse_url
 from cpf_guidance.mission import Mission
 from cpf_guidance.runfolder import RunOutcome
 from cpf_guidance.runtime import JsonLines, ParentWatch, StopSignals
+from cpf_guidance.security import read_key, signing_config
 from cpf_guidance.sim.standin import StandIn, build_standin
 
 __all__ = ["VehicleOptions", "VehicleWorld", "run_vehicle"]
@@ -56,6 +71,14 @@ _OUTCOMES = {o.value: o for o in RunOutcome}
 _MAX_LEARNED_PEERS = 4
 #: Where a lockstep frame's wall time goes (vehicle.json ``phases_s``).
 PHASES = ("telemetry_encode", "send", "wait_companions", "commands", "log_advance")
+
+
+class LinkState(enum.Enum):
+    """An aircraft's companion link at a frame (the mission's fault timeline)."""
+
+    LIVE = "live"
+    CUT = "cut"  # autopilot_link_cut: nothing either way (lockstep: ticks and acks only)
+    KILLED = "killed"  # kill_companion: nothing, no wait, from then on
 
 
 @dataclass(frozen=True)
@@ -72,6 +95,7 @@ class VehicleOptions:
     start_timeout_s: float = 60.0
     lockstep_timeout_s: float = 10.0
     wait_for_companions: bool = False  # real time: start the clock once each has spoken
+    relearn_s: float = 2.0  # real time: a new companion address after this much silence
 
 
 @dataclass
@@ -92,9 +116,28 @@ class Hosted:
     from_others: Counter = field(default_factory=Counter)
     start_retries: int = 0
     stale_acks: int = 0
+    state: LinkState = LinkState.LIVE
+    companion_heard: float = 0.0  # monotonic time of the companion's last datagram
+    wrong_address: int = 0  # the companion's identity from another address
+    before_start: int = 0  # lockstep: the companion's identity before its START
+    dropped_faults: int = 0  # companion messages dropped by a cut link or after a kill
+    ticks: int = 0
+    killed_at_us: int | None = None
 
     def fileno(self) -> int:
         return self.sock.fileno()
+
+    def rejects_by_reason(self) -> dict[str, int]:
+        """What this stand-in's link refused, by reason: the codec's rejects, other
+        systems' messages (heartbeats aside: a GCS saying hello is streamed to), the
+        companion's identity from a wrong address or before its start."""
+        out = {r.value: n for r, n in self.codec.counters.rejects.items() if n}
+        others = sum(n for k, n in self.from_others.items() if k != "HEARTBEAT")
+        for k, n in (("not_companion", others), ("wrong_address", self.wrong_address),
+                     ("before_start", self.before_start)):
+            if n:
+                out[k] = n
+        return out
 
 
 class VehicleWorld:
@@ -122,13 +165,25 @@ class VehicleWorld:
                 raise ValueError(f"--gcs {u}: a GCS output is a udpout URL")
         self.frame_us = m.frame_us
         self.n_frames = round(m.session.duration_s * 1_000_000 / self.frame_us)
+        sec = m.security
+        self.signing_epoch = sec.signing_epoch_unix_s
+        self._wall0 = time.monotonic()
+        wall0_unix_us = time.time_ns() // 1000
+        key = None
+        if sec.sign_autopilot_link:
+            if sec.key_file is None:
+                raise ValueError("security.sign_autopilot_link needs security.key_file")
+            key = read_key(sec.key_file)
         self.hosted: dict[int, Hosted] = {}
         for aid in ids:
             port = m.aircraft_by_id(aid).link.autopilot_port
             sock = DatagramSocket.bind((opts.host, port), rcvbuf=1 << 20)
             tlog = TlogWriter(opts.tlog_dir / f"autopilot_{aid}.tlog") if opts.tlog_dir else None
+            signing = None if key is None else signing_config(
+                key, self.signing_epoch, lockstep=opts.lockstep, now_unix_us=wall0_unix_us)
             self.hosted[aid] = Hosted(aid, build_standin(m, aid, vehicles[aid]), sock,
-                                      LinkCodec(aid, 1), [u.address for u in mirrors], tlog)
+                                      LinkCodec(aid, 1, signing), [u.address for u in mirrors],
+                                      tlog)
         self.timeline = FaultTimeline(m)
         self.truth_rec: dict = {}
         self.frames_done = 0
@@ -138,14 +193,14 @@ class VehicleWorld:
         self.overruns = 0
 
     # ------------------------------------------------------------------ I/O
-    def _encode(self, h: Hosted, t_us: int, replies: list, telemetry: list
+    def _encode(self, h: Hosted, t_us: int, replies: list, telemetry: list, log: bool = True
                 ) -> tuple[bytes, bytes]:
         """(datagram for the companion: replies then telemetry, datagram for the mirrors:
         telemetry only; ArduPilot answers a command on the link it came from only)."""
         enc = h.codec.encode
         rep = [enc(m) for m in replies]
         tel = [enc(m) for m in telemetry]
-        if h.tlog is not None:
+        if log and h.tlog is not None:
             for f in rep:
                 h.tlog.write(t_us, f)
             for f in tel:
@@ -160,9 +215,6 @@ class VehicleWorld:
         if to_mirrors:
             for addr in h.mirrors:
                 h.sock.sendto(to_mirrors, addr)
-
-    def _send(self, h: Hosted, t_us: int, replies: list, telemetry: list) -> None:
-        self._transmit(h, self._encode(h, t_us, replies, telemetry))
 
     def _receive(self, h: Hosted, t_us: int) -> None:
         """Sort what waits on ``h``'s socket: companion messages, acks, other peers.
@@ -189,8 +241,17 @@ class VehicleWorld:
                 mine.append(m)
             if not mine:
                 continue
-            h.companion = addr
             last = mine[-1]
+            if addr != h.companion:
+                if h.companion is not None and (
+                        lockstep or time.monotonic() - h.companion_heard < self.opts.relearn_s):
+                    h.wrong_address += len(mine)  # a forger (or a second companion)
+                    continue
+                if lockstep and not (is_lockstep_ack(last) and last.flags & START):
+                    h.before_start += len(mine)
+                    continue
+                h.companion = addr
+            h.companion_heard = time.monotonic()
             if not is_lockstep_ack(last):
                 h.inbound.extend(mine)
                 continue
@@ -210,11 +271,12 @@ class VehicleWorld:
                 h.stale_acks += 1
 
     def _wait(self, signals: StopSignals, done, timeout_s: float, t_us: int,
-              what: str) -> bool:
+              what: str, waited: list[Hosted] | None = None) -> bool:
         """Receive until ``done()``; False (outcome set) on a signal, orphaning or timeout."""
         parent = ParentWatch()
         deadline = time.monotonic() + timeout_s
-        socks = list(self.hosted.values())
+        socks = list(self.hosted.values()) if waited is None else waited
+        every = list(self.hosted.values())
         while not done():
             left = deadline - time.monotonic()
             if left <= 0:
@@ -222,7 +284,7 @@ class VehicleWorld:
                 self.outcome = RunOutcome.TIMEOUT
                 self.reason = f"aircraft {late}: no {what} within {timeout_s:g} s"
                 return False
-            ready, _, _ = select.select([*socks, signals], [], [], min(left, 0.25))
+            ready, _, _ = select.select([*every, signals], [], [], min(left, 0.25))
             if signals.stopped or parent.orphaned():
                 self.outcome = RunOutcome.INTERRUPTED
                 self.reason = "stopped by a signal" if signals.stopped else "parent died"
@@ -237,12 +299,53 @@ class VehicleWorld:
         return h.started if t_us < 0 else h.acked_us == t_us
 
     # ------------------------------------------------------------------ per frame
-    def _pilot(self, t_us: int) -> None:
-        """The mission's ``leave_guided`` faults: a pilot's mode switch at this frame."""
+    def _pilot(self, t_us: int, report: JsonLines | None = None) -> None:
+        """The mission's faults at this frame: a pilot's mode switch (``leave_guided``),
+        each companion link's state (cut, killed), the signing clocks."""
         for change in self.timeline.modes_at(t_us):
             h = self.hosted.get(change.aircraft)
             if h is not None:
                 h.standin.set_mode(PlaneMode[change.mode], t_us)
+        tl = self.timeline
+        sign_t = t_us if self.signing_epoch is not None else int(
+            (time.monotonic() - self._wall0) * 1e6)
+        for h in self.hosted.values():
+            h.codec.advance_signing_clock(sign_t)
+            if h.state is LinkState.KILLED:
+                continue
+            if tl.killed(h.aid, t_us):
+                h.state, h.killed_at_us = LinkState.KILLED, t_us
+                if report is not None:
+                    report.now(kill=h.aid, t_us=t_us)
+            else:
+                h.state = LinkState.CUT if tl.link_cut(h.aid, t_us) else LinkState.LIVE
+
+    def _frame_datagrams(self, h: Hosted, t_us: int, telemetry: list | None = None
+                         ) -> tuple[bytes, bytes]:
+        """(to the companion, to the mirrors) for frame ``t_us``: replies then telemetry; a
+        cut link gets the owed replies and a tick instead; a killed companion nothing."""
+        if telemetry is None:  # always drawn: the streams' schedule goes on
+            telemetry = h.standin.telemetry(t_us)
+        if h.state is LinkState.LIVE:
+            return self._encode(h, t_us, h.replies, telemetry)
+        _, to_mirrors = self._encode(h, t_us, [], telemetry, log=False)
+        if h.state is LinkState.CUT and self.opts.lockstep:
+            h.ticks += 1
+            to_companion, _ = self._encode(h, t_us, [*h.replies, lockstep_tick(t_us, h.aid)],
+                                           [])
+            return to_companion, to_mirrors
+        return b"", to_mirrors
+
+    def _apply(self, h: Hosted, t_us: int) -> None:
+        """The companion's commands of frame ``t_us`` (none while cut or killed); the
+        replies wait for the next frame's datagram (dropped while cut or killed)."""
+        if h.state is LinkState.LIVE:
+            h.replies = h.standin.command(t_us, h.inbound)
+        else:
+            h.dropped_faults += len(h.inbound)
+            h.standin.command(t_us, [])
+            h.replies = []
+        h.inbound = []
 
     def _log_and_advance(self, t_us: int) -> bool:
         """Log every aircraft's frame, advance them; False (outcome set) if one failed."""
@@ -292,24 +395,24 @@ class VehicleWorld:
             for k in range(self.n_frames):
                 p0 = time.perf_counter()
                 t_us = k * frame
-                self._pilot(t_us)
+                self._pilot(t_us, report)
                 # every datagram first, then the sends back to back: a send wakes a
                 # companion, which may take this core; the others should be on their way
-                out = [self._encode(h, t_us, h.replies, h.standin.telemetry(t_us))
-                       for h in hosted]
+                out = [self._frame_datagrams(h, t_us) for h in hosted]
                 p1 = time.perf_counter()
                 for h, datagrams in zip(hosted, out):
                     self._transmit(h, datagrams)
                     h.replies = []
                 p2 = time.perf_counter()
-                if not self._wait(signals, lambda t=t_us: all(h.acked_us == t for h in hosted),
+                waited = [h for h in hosted if h.state is not LinkState.KILLED]
+                if not self._wait(signals, lambda t=t_us, w=waited: all(h.acked_us == t
+                                                                        for h in w),
                                   self.opts.lockstep_timeout_s, t_us,
-                                  f"lockstep ack for t = {seconds(t_us):g} s"):
+                                  f"lockstep ack for t = {seconds(t_us):g} s", waited):
                     return
                 p3 = time.perf_counter()
                 for h in hosted:
-                    h.replies = h.standin.command(t_us, h.inbound)
-                    h.inbound = []
+                    self._apply(h, t_us)
                 p4 = time.perf_counter()
                 if not self._log_and_advance(t_us):
                     return
@@ -337,13 +440,13 @@ class VehicleWorld:
         try:
             for k in range(self.n_frames):
                 t_us = k * frame
-                self._pilot(t_us)
+                self._pilot(t_us, report)
                 for h in hosted:
                     self._receive(h, t_us)
                     telemetry = h.standin.telemetry(t_us)
-                    replies = h.standin.command(t_us, h.inbound)  # what arrived since
-                    h.inbound = []
-                    self._send(h, t_us, replies, telemetry)
+                    self._apply(h, t_us)  # what arrived since; replies go out at once
+                    self._transmit(h, self._frame_datagrams(h, t_us, telemetry))
+                    h.replies = []
                 if not self._log_and_advance(t_us):
                     return
                 if report is not None:
@@ -389,6 +492,11 @@ class VehicleWorld:
                 "from_others": dict(h.from_others), "start_retries": h.start_retries,
                 "stale_acks": h.stale_acks,
                 "link_rejects": {r.value: n for r, n in h.codec.counters.rejects.items()},
+                "rejects": h.rejects_by_reason(), "wrong_address": h.wrong_address,
+                "dropped_by_faults": h.dropped_faults, "ticks": h.ticks,
+                "killed_at_s": None if h.killed_at_us is None else seconds(h.killed_at_us),
+                "signed": h.codec.signing is not None,
+                "kernel_drops": h.sock.kernel_drops(),
             }
         return out
 

@@ -114,7 +114,8 @@ def test_a_child_dying_ends_the_session_cleanly(tmp_path):
 def test_session_survives_garbage_and_strangers_and_counts_them(tmp_path):
     """Bytes that are not MAVLink, a CPF_EVENT from a system that is no neighbour, and a
     stranger's SET_MODE at every port of a running lockstep session: it completes, flies
-    exactly as without them, and the processes count what they dropped."""
+    exactly as without them, and the processes count what they dropped (the coordination
+    links are signed: the stranger's unsigned frames go no further than the codec)."""
     from cpf_guidance.core.types import CoordUpdate
     from cpf_guidance.link.codec import LinkCodec, set_mode
 
@@ -149,21 +150,13 @@ def test_session_survives_garbage_and_strangers_and_counts_them(tmp_path):
     assert (out / "events.csv").read_bytes() == (tmp_path / "clean" / "events.csv").read_bytes()
     for a, c in zip(s["aircraft"], clean["aircraft"], strict=True):
         rej = a["rejected_by_reason"]
-        assert rej.get("link_unknown_sender", 0) == 10 and rej.get("link_junk", 0) > 0, rej
+        assert rej.get("link_unsigned", 0) == 20 and rej.get("link_junk", 0) > 0, rej
+        assert rej["vehicle_not_companion"] == 20 and rej["vehicle_junk"] > 0, rej
+        assert a["messages_rejected"] == sum(rej.values())
         assert a["events"] == c["events"] and c["messages_rejected"] == 0
     for v in s["session"]["vehicle"].values():
         assert v["mode"] == "GUIDED"  # the stranger's SET_MODE was not obeyed
         assert v["link_rejects"].get("junk", 0) > 0 and v["from_others"]["SET_MODE"] == 10
-
-
-def test_sitl_refuses_what_it_cannot_fly_yet(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "cpf_guidance", "sitl", FIG3, "--out",
-                        str(tmp_path / "x"), "--set", "network.loss=0.1", "--set",
-                        "faults=[{t_s: 1, kind: kill_companion, aircraft: 2}]"],
-                       capture_output=True, text=True, check=False, timeout=60, cwd=ROOT)
-    assert r.returncode == 2
-    assert "network: coordination link faults" in r.stderr and "kill_companion" in r.stderr
-    assert not (tmp_path / "x").exists()
 
 
 def test_realtime_session_flies_at_the_wall_clock(tmp_path):

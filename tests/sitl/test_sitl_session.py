@@ -19,9 +19,14 @@ FIG3_6S = ["coordination.mu_m=0.01", "session.duration_s=6"]
 
 @pytest.fixture(scope="module")
 def fig3_sessions(tmp_path_factory):
-    """Two lockstep sessions and the in-process autopilot road, same mission and seed."""
+    """Two lockstep sessions and the in-process autopilot road, same mission and seed (and
+    the same signing key and epoch: the signatures are in the tlogs)."""
+    from cpf_guidance.security import write_key
+
     base = tmp_path_factory.mktemp("fig3")
-    m = load_mission(FIG3, FIG3_6S)
+    write_key(base / "mission.key")
+    m = load_mission(FIG3, [*FIG3_6S, f"security.key_file={base / 'mission.key'}",
+                            "security.signing_epoch_unix_s=1750000000"])
     runs = [run_session(SessionOptions(m, base / f"sitl{k}", plots=k == 0)) for k in (0, 1)]
     ref, _ = run_inprocess(m, "unicycle", base / "inproc", plots=False, road="autopilot")
     return base, runs, ref
