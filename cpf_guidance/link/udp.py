@@ -29,6 +29,7 @@ import errno
 import os
 import socket
 import struct
+import time
 from dataclasses import dataclass
 from typing import BinaryIO
 
@@ -257,12 +258,17 @@ class TlogWriter:
     path : file to create (truncated if it exists).
     epoch_us : added to every stamp, e.g. a fixed UNIX time so log viewers show a date;
         0 keeps the simulated time as it is (viewers then show 1970).
+    flush_s : written out at most this long (wall time) after a packet, so that a reader
+        can follow a live log.
     """
 
-    def __init__(self, path: str | os.PathLike[str], epoch_us: int = 0) -> None:
+    def __init__(self, path: str | os.PathLike[str], epoch_us: int = 0,
+                 flush_s: float = 0.5) -> None:
         self.path = os.fspath(path)
         self.epoch_us = epoch_us
         self.packets = 0
+        self.flush_s = flush_s
+        self._next_flush = time.monotonic() + flush_s
         self._f: BinaryIO | None = open(self.path, "wb")
 
     def write(self, t_us: int, packet: bytes) -> None:
@@ -275,6 +281,10 @@ class TlogWriter:
             raise ValueError("TlogWriter is closed")
         self._f.write(_STAMP.pack(self.epoch_us + t_us) + packet)
         self.packets += 1
+        now = time.monotonic()
+        if now >= self._next_flush:
+            self._next_flush = now + self.flush_s
+            self._f.flush()
 
     def write_message(self, t_us: int, msg) -> None:
         """Append a decoded or encoded pymavlink message (its raw frame, signature included)."""
