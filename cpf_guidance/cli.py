@@ -202,6 +202,19 @@ def cmd_report(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    """The options every command that flies a mission takes (simulate, sitl)."""
+    p.add_argument("mission", nargs="?", help="mission file (default: the shipped default)")
+    p.add_argument("--out", required=True, help="run folder to write")
+    p.add_argument("--model", choices=["unicycle", "jsbsim"],
+                   help="vehicle model (default: the mission's model.default)")
+    p.add_argument("--coordination", choices=["periodic", "event", "self"])
+    p.add_argument("--duration", type=float, help="simulated seconds")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a mission field (repeatable)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="cpf", description=__doc__.split("\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -214,15 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=cmd_check)
 
     s = sub.add_parser("simulate", help="run the whole team in one process")
-    s.add_argument("mission", nargs="?", help="mission file (default: the shipped default)")
-    s.add_argument("--out", required=True, help="run folder to write")
-    s.add_argument("--model", choices=["unicycle", "jsbsim"],
-                   help="vehicle model (default: the mission's model.default)")
-    s.add_argument("--coordination", choices=["periodic", "event", "self"])
-    s.add_argument("--duration", type=float, help="simulated seconds")
-    s.add_argument("--seed", type=int)
-    s.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a mission field (repeatable)")
+    _add_run_options(s)
     s.add_argument("--road", choices=["direct", "autopilot"],
                    help="direct (agent ↔ vehicle) or autopilot (through the stand-in and the "
                         "companion core, as the SITL; default for jsbsim)")
@@ -231,15 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_simulate)
 
     t = sub.add_parser("sitl", help="the multi-process SITL session over MAVLink/UDP")
-    t.add_argument("mission", nargs="?", help="mission file (default: the shipped default)")
-    t.add_argument("--out", required=True, help="run folder to write")
-    t.add_argument("--model", choices=["unicycle", "jsbsim"],
-                   help="vehicle model (default: the mission's model.default)")
-    t.add_argument("--coordination", choices=["periodic", "event", "self"])
-    t.add_argument("--duration", type=float, help="simulated seconds")
-    t.add_argument("--seed", type=int)
-    t.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a mission field (repeatable)")
+    _add_run_options(t)
     t.add_argument("--realtime", action="store_true",
                    help="run against the wall clock (default: lockstep, as fast as possible)")
     t.add_argument("--timeout", type=float, metavar="S", help="wall-time limit of the session")
