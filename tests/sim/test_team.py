@@ -200,3 +200,20 @@ def test_direct_road_flies_jsbsim_too():
     assert d["outcome"] == a["outcome"] == "completed"
     for x, y in zip(d["aircraft"], a["aircraft"], strict=True):
         assert x["events"] == y["events"]
+
+
+def test_a_full_size_c172p_team_flies_with_the_same_inner_loops():
+    """mission_configs/c172p_team.yaml, 60 s: JSBSim's c172p behind the project's inner-loop
+    system; no crash, the formation closes from 300 m to under 30 m of θ spread, and the
+    airspeed commands stay inside the c172p's 33-58 m/s."""
+    from cpf_guidance.mission import load_mission
+    from cpf_guidance.simulate import run_inprocess
+    import numpy as np
+    m = load_mission("mission_configs/c172p_team.yaml", ["session.duration_s=60"])
+    s, log = run_inprocess(m, plots=False)
+    assert s["outcome"] == "completed", s["reason"]
+    assert s["formation"]["final_spread_m"] < 30.0
+    for aid in (1, 2, 3):
+        cmd = log.column(aid, "airspeed_cmd_mps")
+        assert np.nanmin(cmd) >= 33.0 - 1e-9 and np.nanmax(cmd) <= 58.0 + 1e-9
+        assert abs(log.column(aid, "cross_track_m")[-1]) < 5.0
