@@ -49,6 +49,8 @@ __all__ = [
     "default_mission_path",
     "airframe_limits",
     "airframe_spec",
+    "standin_boot_us",
+    "standin_unix_epoch_us",
 ]
 
 
@@ -250,6 +252,19 @@ class LinkSpec(_Strict):
     coordination_port: Union[Port, None] = None
 
 
+class StandInSpec(_Strict):
+    """The autopilot stand-in's clock (``cpf sitl``, ``cpf vehicle``, the in-process
+    autopilot road; a real autopilot has its own).
+
+    ``boot_s``: the stand-in's time_boot_ms at simulated t = 0, in seconds (its autopilot
+    booted that long before the session started; whole milliseconds). 0, the default, is
+    one clock for the whole team; different values give each aircraft its own boot clock,
+    as on real aircraft (see ``session.clock``).
+    """
+
+    boot_s: Annotated[float, Field(ge=0, le=1_000_000, allow_inf_nan=False)] = 0.0
+
+
 class AircraftSpec(_Strict):
     id: Annotated[int, Field(ge=1, le=255)]  # the MAVLink system id
     airframe: str = "unicycle"
@@ -264,6 +279,7 @@ class AircraftSpec(_Strict):
     start: Start = Start()
     limits: LimitsSpec = LimitsSpec()
     link: LinkSpec = LinkSpec()
+    standin: StandInSpec = StandInSpec()
 
 
 class UnicycleModel(_Strict):
@@ -386,9 +402,28 @@ class Security(_Strict):
     signing_epoch_unix_s: Union[Annotated[int, Field(ge=1_420_070_400, lt=2**40)], None] = None
 
 
+#: 2020-01-01T00:00:00Z, the team epoch of the unix clock (link/team_clock.py), in seconds
+_TEAM_EPOCH_UNIX_S = 1_577_836_800
+
+
 class Session(_Strict):
+    """The session: its length, lockstep, and its clocks.
+
+    ``clock``: the companions' time base (:mod:`cpf_guidance.link.team_clock`):
+    ``autopilot`` (time_boot_ms; right when every autopilot shares one clock, as the SITL's
+    stand-ins do by default) or ``unix`` (UNIX time from the autopilot's SYSTEM_TIME, i.e.
+    its GPS time: what a real team flies on). ``cpf companion --clock`` overrides it.
+    ``standin_unix_time_s``: the UNIX time at simulated t = 0 that the stand-ins report in
+    SYSTEM_TIME (their GPS time, the same for every aircraft: one simulated clock), whole
+    seconds, not before the team epoch 2020-01-01 (1577836800); ``null``: the stand-ins
+    have no GPS time and send time_unix_usec = 0, as ArduPilot does without it.
+    """
+
     duration_s: PositiveFloat = 60.0
     lockstep: bool = True
+    clock: Literal["autopilot", "unix"] = "autopilot"
+    standin_unix_time_s: Union[Annotated[int, Field(ge=_TEAM_EPOCH_UNIX_S, lt=2**40)],
+                               None] = None
 
 
 class Evaluation(_Strict):
@@ -598,6 +633,19 @@ def _suggest(key: str, allowed: list[str]) -> str:
     return f"; known keys: {', '.join(sorted(allowed))}" if allowed else ""
 
 
+def standin_boot_us(mission: Mission, aid: int) -> int:
+    """The stand-in's time_boot at simulated t = 0, µs (``aircraft[].standin.boot_s``):
+    autopilot time minus session time of aircraft ``aid``."""
+    return int(round(mission.aircraft_by_id(aid).standin.boot_s * 1_000_000))
+
+
+def standin_unix_epoch_us(mission: Mission, aid: int) -> int | None:
+    """The UNIX time (µs) of the stand-in's boot, for its SYSTEM_TIME
+    (``session.standin_unix_time_s`` minus its boot time), None without GPS time."""
+    u = mission.session.standin_unix_time_s
+    return None if u is None else u * 1_000_000 - standin_boot_us(mission, aid)
+
+
 def _model_at(loc: tuple[Any, ...]) -> type[BaseModel] | None:
     """The schema class at a location, to list the keys allowed there."""
     model: Any = Mission
@@ -789,6 +837,12 @@ def _semantic_problems(m: Mission) -> list[Problem]:
         if a.start.airspeed_mps is None and a.airframe == "unicycle":
             pass
     out += _link_problems(m)
+    for k, a in enumerate(m.aircraft):
+        b_ms = a.standin.boot_s * 1000.0
+        if abs(b_ms - round(b_ms)) > 1e-6:
+            out.append(Problem(f"aircraft[{k}].standin.boot_s",
+                               f"{a.standin.boot_s:g} s is not a whole number of milliseconds "
+                               f"(MAVLink's time_boot_ms)"))
     if m.security.key_file is not None:
         from cpf_guidance.security import KeyFileError, read_key
         try:

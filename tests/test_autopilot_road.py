@@ -101,3 +101,37 @@ def test_commands_lapse_to_loiter_after_three_seconds():
         vehicle.advance(frame)
     assert standin.endpoint.demand.source.value == "loiter"
     assert math.isfinite(standin.last_command.roll_rad)
+
+
+def test_a_standin_boot_clock_and_gps_time():
+    """aircraft[].standin.boot_s shifts every time_boot_ms of the stand-in's telemetry, and
+    session.standin_unix_time_s makes its SYSTEM_TIME report UNIX(t) = U0 + t (one
+    simulated UNIX clock for every aircraft); nothing else in the telemetry changes."""
+    u0 = 1_750_000_000
+    plain = load_mission("mission_configs/paper_fig3.yaml")
+    timed = load_mission("mission_configs/paper_fig3.yaml", [
+        "aircraft[0].standin.boot_s=6.5", f"session.standin_unix_time_s={u0}"])
+    frame = plain.frame_us
+    runs = []
+    for m in (plain, timed):
+        vehicle = make_unicycle_team(m)[1]
+        standin = build_standin(m, 1, vehicle)
+        assert standin.autopilot_us(0) == (6_500_000 if m is timed else 0)
+        msgs = []
+        for k in range(201):
+            msgs.append(standin.telemetry(k * frame))
+            standin.command(k * frame, [])
+            vehicle.advance(frame)
+        runs.append(msgs)
+    for k, (a, b) in enumerate(zip(*runs)):
+        assert [m.get_type() for m in a] == [m.get_type() for m in b]
+        for x, y in zip(a, b):
+            dx, dy = x.to_dict(), y.to_dict()
+            if "time_boot_ms" in dx:
+                assert dy["time_boot_ms"] == dx["time_boot_ms"] + 6500
+                dx.pop("time_boot_ms"), dy.pop("time_boot_ms")
+            if x.get_type() == "SYSTEM_TIME":
+                assert dx.pop("time_unix_usec") == 0  # no GPS time by default
+                assert dy.pop("time_unix_usec") == u0 * 1_000_000 + k * frame
+            assert dx == dy
+    assert any(m.get_type() == "SYSTEM_TIME" for ms in runs[1] for m in ms)

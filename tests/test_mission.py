@@ -131,3 +131,27 @@ def test_link_section_defaults_and_clashes():
     assert "aircraft[2].link.coordination_port: port 15000 is aircraft 1's autopilot" in text
     with pytest.raises(MissionError, match=r"aircraft\[2\]\.link\.autopilot_port"):
         load_mission("mission_configs/paper_fig3.yaml", ["aircraft[2].link.autopilot_port=0"])
+
+
+def test_clock_fields_defaults_and_checks():
+    from cpf_guidance.mission import standin_boot_us, standin_unix_epoch_us
+
+    m = load_mission("mission_configs/paper_fig3.yaml")
+    assert m.session.clock == "autopilot" and m.session.standin_unix_time_s is None
+    assert all(a.standin.boot_s == 0.0 for a in m.aircraft)
+    assert standin_boot_us(m, 1) == 0 and standin_unix_epoch_us(m, 1) is None
+    ok = load_mission("mission_configs/paper_fig3.yaml", [
+        "session.clock=unix", "session.standin_unix_time_s=1750000000",
+        "aircraft[1].standin.boot_s=6.5"])
+    assert ok.session.clock == "unix"
+    assert standin_boot_us(ok, 2) == 6_500_000
+    assert standin_unix_epoch_us(ok, 2) == 1_750_000_000_000_000 - 6_500_000
+    found = problems(edit(session={"duration_s": 20.0, "clock": "gps",
+                                   "standin_unix_time_s": 1_500_000_000}))
+    assert [f for f, _ in found] == ["session.clock", "session.standin_unix_time_s"]
+    found = problems(edit(aircraft__0__standin={"boot_s": 1.0005}))
+    assert found == [("aircraft[0].standin.boot_s",
+                      "1.0005 s is not a whole number of milliseconds (MAVLink's time_boot_ms)")]
+    assert problems(edit(aircraft__0__standin={"boot": 1.0})) == [
+        ("aircraft[0].standin.boot",
+         "unknown key 'boot'; did you mean 'boot_s'? (units are part of the key name)")]

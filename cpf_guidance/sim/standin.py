@@ -13,11 +13,19 @@ simulation and in the SITL's ``cpf vehicle`` process:
 Per guidance frame at t: :meth:`StandIn.telemetry` (what the companion is sent), then
 :meth:`StandIn.command` with what the companion answered for that frame, then
 :meth:`StandIn.advance` by one frame. Nothing here opens a socket or reads a clock.
+
+Clocks: the caller's ``t_us`` is simulated (session) time, the vehicle's. The endpoint runs
+on the autopilot's own clock, time since its boot: ``t_us + boot_us``
+(:meth:`StandIn.autopilot_us`; the mission's ``aircraft[].standin.boot_s``, 0 by default),
+which is what its time_boot_ms fields say. Its SYSTEM_TIME reports UNIX time
+``PlaneParams.unix_epoch_us + t_us + boot_us`` (the mission's ``session.standin_unix_time_s``
++ t_us: one simulated UNIX clock for every aircraft), or 0 when the mission gives none.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Iterable, Protocol
 
 from cpf_guidance.core.types import AutopilotCommand
@@ -27,7 +35,7 @@ from cpf_guidance.link.arduplane import (
     ArduPlaneEndpoint, Home, PlaneMode, PlaneParams, VehicleDemand,
 )
 from cpf_guidance.link.telemetry import TelemetryInput
-from cpf_guidance.mission import Mission, airframe_limits
+from cpf_guidance.mission import Mission, airframe_limits, standin_boot_us, standin_unix_epoch_us
 from cpf_guidance.seeding import rng
 
 __all__ = ["StandInVehicle", "StandIn", "build_standin"]
@@ -54,8 +62,10 @@ class StandIn:
     """A vehicle, its autopilot's estimation errors, and its MAVLink face."""
 
     def __init__(self, aircraft_id: int, vehicle: StandInVehicle, endpoint: ArduPlaneEndpoint,
-                 estimator: TelemetryEstimator, origin: tuple[float, float, float]) -> None:
+                 estimator: TelemetryEstimator, origin: tuple[float, float, float],
+                 boot_us: int = 0) -> None:
         self.aircraft_id = aircraft_id
+        self.boot_us = boot_us
         self.vehicle = vehicle
         self.endpoint = endpoint
         self.estimator = estimator
@@ -64,26 +74,34 @@ class StandIn:
         self._sensed_t_us: int | None = None
         self.last_command: AutopilotCommand | None = None
 
+    def autopilot_us(self, t_us: int) -> int:
+        """The autopilot's time (since its boot) at simulated time ``t_us``."""
+        return t_us + self.boot_us
+
     def sensed(self, t_us: int) -> TelemetryInput:
-        """The autopilot's (noisy) view of its state at ``t_us``, drawn once per instant."""
+        """The autopilot's (noisy) view of its state at ``t_us``, drawn once per instant,
+        stamped with the autopilot's time."""
         if self._sensed_t_us != t_us or self._sensed is None:
             truth = self.vehicle.truth_input(*self.origin)
             if truth.t_us != t_us:
                 raise RuntimeError(f"aircraft {self.aircraft_id}: vehicle is at "
                                    f"{truth.t_us} µs, stand-in asked for {t_us} µs")
-            self._sensed = self.estimator(truth)
+            sensed = self.estimator(truth)
+            self._sensed = sensed if not self.boot_us else replace(
+                sensed, t_us=sensed.t_us + self.boot_us)
             self._sensed_t_us = t_us
         return self._sensed
 
     def telemetry(self, t_us: int) -> list[cpfmav.MAVLink_message]:
         """The messages due at ``t_us`` (HEARTBEAT, streams at their intervals), in order."""
-        return list(self.endpoint.step(t_us, self.sensed(t_us), ()).messages)
+        return list(self.endpoint.step(self.autopilot_us(t_us), self.sensed(t_us),
+                                       ()).messages)
 
     def command(self, t_us: int, inbound: Iterable[cpfmav.MAVLink_message]
                 ) -> list[cpfmav.MAVLink_message]:
         """Take the companion's messages for the frame at ``t_us``, return the replies
         (COMMAND_ACK, STATUSTEXT) and hand the resulting demand to the vehicle."""
-        out = self.endpoint.step(t_us, self.sensed(t_us), inbound)
+        out = self.endpoint.step(self.autopilot_us(t_us), self.sensed(t_us), inbound)
         self._apply(out.demand, self.sensed(t_us))
         return list(out.messages)
 
@@ -98,7 +116,7 @@ class StandIn:
 
     def set_mode(self, mode: PlaneMode, t_us: int) -> bool:
         """A pilot (or a test script) switches the flight mode."""
-        return self.endpoint.set_mode(mode, t_us, self.sensed(t_us))
+        return self.endpoint.set_mode(mode, self.autopilot_us(t_us), self.sensed(t_us))
 
     @property
     def mode(self) -> PlaneMode:
@@ -108,7 +126,8 @@ class StandIn:
 def build_standin(mission: Mission, aid: int, vehicle: StandInVehicle, t0_us: int = 0,
                   mode: PlaneMode = PlaneMode.GUIDED) -> StandIn:
     """The stand-in of aircraft ``aid``: its endpoint configured from the mission (limits of
-    its airframe, home at the mission origin, the companion on the same system id), started
+    its airframe, home at the mission origin, the companion on the same system id, its
+    clock: ``aircraft[].standin.boot_s``, ``session.standin_unix_time_s``), started
     airborne in ``mode`` (GUIDED for a SITL session)."""
     o = mission.origin
     origin = (o.lat_deg, o.lon_deg, o.alt_m)
@@ -123,12 +142,16 @@ def build_standin(mission: Mission, aid: int, vehicle: StandInVehicle, t0_us: in
         airspeed_cruise_mps=cruise, roll_limit_rad=lim.bank_limit_rad,
         loiter_radius_m=max(60.0, 1.5 * cruise * cruise / (9.80665 * math.tan(
             lim.bank_limit_rad))),
+        unix_epoch_us=standin_unix_epoch_us(mission, aid),
     )
     frame_s = 1.0 / mission.guidance.rate_hz
     estimator = TelemetryEstimator(noise_from_mission(mission.environment.noise),
                                    rng(mission.seed, aid, "estimation"), frame_s,
                                    o.lat_deg, o.lon_deg, o.alt_m)
+    boot_us = standin_boot_us(mission, aid)
     first = vehicle.truth_input(*origin)
+    if boot_us:
+        first = replace(first, t_us=first.t_us + boot_us)
     endpoint = ArduPlaneEndpoint(params, first, mode=mode)  # no draw: the first is at t0
-    standin = StandIn(aid, vehicle, endpoint, estimator, origin)
+    standin = StandIn(aid, vehicle, endpoint, estimator, origin, boot_us)
     return standin

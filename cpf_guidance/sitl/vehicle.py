@@ -21,7 +21,10 @@ Who is talked to, per aircraft:
 
 Lockstep (:mod:`cpf_guidance.link.lockstep`): wait for every companion's START, hand each
 start-up batch to its endpoint at t = 0, then per frame: telemetry out, wait for every ack,
-apply the commands, log, advance. Real time: at each frame tick of the wall clock, apply
+apply the commands, log, advance. A frame is simulated time t_k here (logs, faults, tlogs);
+towards a companion it is named by the stand-in's own clock, t_k plus its boot time
+(``aircraft[].standin.boot_s``, 0 by default): its time_boot_ms, what the companion acks
+and what a tick carries, never the companion's guidance clock. Real time: at each frame tick of the wall clock, apply
 what arrived since the last tick (holding the last command, so the 3 s lapse to loiter
 works as on ArduPlane), send replies and the telemetry due, advance the physics to the next
 tick, sleep until it.
@@ -264,8 +267,8 @@ class VehicleWorld:
                 else:
                     h.started = True
                     h.inbound.extend(body)
-            elif last.time_usec == t_us and h.acked_us != t_us:
-                h.acked_us = t_us
+            elif last.time_usec == h.standin.autopilot_us(t_us) and h.acked_us != t_us:
+                h.acked_us = t_us  # the ack names the frame by the stand-in's own clock
                 h.inbound.extend(body)
             else:
                 h.stale_acks += 1
@@ -331,8 +334,8 @@ class VehicleWorld:
         _, to_mirrors = self._encode(h, t_us, [], telemetry, log=False)
         if h.state is LinkState.CUT and self.opts.lockstep:
             h.ticks += 1
-            to_companion, _ = self._encode(h, t_us, [*h.replies, lockstep_tick(t_us, h.aid)],
-                                           [])
+            tick = lockstep_tick(h.standin.autopilot_us(t_us), h.aid)
+            to_companion, _ = self._encode(h, t_us, [*h.replies, tick], [])
             return to_companion, to_mirrors
         return b"", to_mirrors
 
