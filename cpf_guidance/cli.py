@@ -8,11 +8,12 @@
     cpf campaign CAMPAIGN.yaml --out DIR         a sweep / Monte Carlo on Dask (resumable)
          [--scheduler ADDRESS] [--workers N]
     cpf sitl [MISSION.yaml] --out DIR            the multi-process SITL over MAVLink/UDP
-         [--duration S] [--seed N] [--realtime] [--model ...] [--set KEY=VALUE ...]
+         [--duration S] [--seed N] [--realtime] [--model ...] [--clock autopilot|unix]
+         [--set KEY=VALUE ...]
     cpf vehicle MISSION.yaml [--aircraft ID ...] autopilot stand-ins on their UDP ports
          [--model unicycle|jsbsim] [--lockstep|--realtime]
     cpf companion --mission MISSION.yaml --aircraft ID --autopilot URL
-                                                 one aircraft's guidance (drop-in use)
+         [--clock autopilot|unix]                one aircraft's guidance (drop-in use)
 
 Exit codes: 0 success; 1 the run ended early (crash, stall, a child died, interrupted: the
 summary names the reason); 2 bad input (mission file, arguments).
@@ -40,6 +41,8 @@ def _mission_overrides(args: argparse.Namespace) -> list[str]:
         sets.append(f"session.duration_s={args.duration}")
     if getattr(args, "seed", None) is not None:
         sets.append(f"seed={args.seed}")
+    if getattr(args, "clock", None):
+        sets.append(f"session.clock={args.clock}")
     return sets
 
 
@@ -129,6 +132,10 @@ def cmd_sitl(args: argparse.Namespace) -> int:
         print("cpf sitl: not in the SITL yet:\n" + "\n".join(f"  - {p}" for p in problems),
               file=sys.stderr)
         return EXIT_BAD_INPUT
+    if mission.session.clock == "unix" and mission.session.standin_unix_time_s is None:
+        print("cpf sitl: warning: session.clock is unix but the stand-ins have no GPS time "
+              "(session.standin_unix_time_s is null): the companions will wait for a UNIX "
+              "time and never fly", file=sys.stderr)
     opts = SessionOptions(mission, Path(args.out), model=args.model,
                           realtime=args.realtime or not mission.session.lockstep,
                           plots=not args.no_plots,
@@ -169,13 +176,15 @@ def cmd_companion(args: argparse.Namespace) -> int:
     try:
         mission = load_mission(args.mission, list(args.set or []))
         mission.aircraft_by_id(args.aircraft)
+        from cpf_guidance.link.team_clock import ClockMode
         opts = CompanionOptions(
             mission, args.aircraft, args.autopilot, autopilot_system_id=args.autopilot_sysid,
             autopilot_component_id=args.autopilot_compid, lockstep=args.lockstep,
             coordination_bind=args.coordination_bind,
             log_dir=Path(args.log_dir) if args.log_dir else None,
             tlog_dir=Path(args.tlog_dir) if args.tlog_dir else None,
-            autopilot_tlog=not args.no_autopilot_tlog, report_json=args.report_json)
+            autopilot_tlog=not args.no_autopilot_tlog, report_json=args.report_json,
+            clock=ClockMode(args.clock) if args.clock else None)
         for d in (opts.log_dir, opts.tlog_dir):
             if d is not None:
                 d.mkdir(parents=True, exist_ok=True)
@@ -239,6 +248,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(t)
     t.add_argument("--realtime", action="store_true",
                    help="run against the wall clock (default: lockstep, as fast as possible)")
+    t.add_argument("--clock", choices=["autopilot", "unix"],
+                   help="the companions' time base (default: the mission's session.clock)")
     t.add_argument("--timeout", type=float, metavar="S", help="wall-time limit of the session")
     t.add_argument("--gcs", action="append", metavar="URL",
                    help="also stream every stand-in to this udpout URL (e.g. a GCS on "
@@ -284,6 +295,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "link.coordination_host)")
     c2.add_argument("--lockstep", action="store_true",
                     help="SITL only: acknowledge every frame (CPF_LOCKSTEP_ACK)")
+    c2.add_argument("--clock", choices=["autopilot", "unix"],
+                    help="time base of the guidance and its time stamps: the autopilot's "
+                         "time_boot_ms, or UNIX time from its SYSTEM_TIME (GPS time; what a "
+                         "team of real aircraft needs). Default: the mission's session.clock")
     c2.add_argument("--set", action="append", metavar="KEY=VALUE")
     c2.add_argument("--log-dir", help="write status records and the result here")
     c2.add_argument("--tlog-dir", help="write coord_<id>.tlog (and the autopilot link) here")

@@ -10,8 +10,10 @@ on a companion computer (README, "Drop-in companion"). It holds three things:
   it has been silent for ``peer_relearn_s``), reach the guidance; others are counted.
   Signed when the mission says ``security.sign_autopilot_link``.
 - a :class:`~cpf_guidance.link.companion_core.CompanionCore`: the stream requests, GUIDED
-  engagement, the guidance agent on the autopilot's clock (GLOBAL_POSITION_INT time_boot_ms),
-  the commands. It never arms, takes off or changes mode.
+  engagement, the guidance agent on its clock (``--clock``, else the mission's
+  ``session.clock``: the autopilot's time_boot_ms, or UNIX time from the autopilot's GPS
+  time, :mod:`cpf_guidance.link.team_clock`), the commands. It never arms, takes off or
+  changes mode.
 - a :class:`~cpf_guidance.link.neighbours.NeighbourLink`: coordination with each neighbour
   by explicit ``sendto`` to the address the mission gives it (``aircraft[].link``), signed
   with the mission's key when it names one (``security.key_file``), with the mission's
@@ -25,6 +27,18 @@ commands (plus a 1 Hz HEARTBEAT, and in lockstep the CPF_LOCKSTEP_ACK last; see
 (re-sending the stream requests until telemetry flows, heartbeats while it does not,
 declaring a silent autopilot lost after ``autopilot_timeout_s``, log flushing), never by the
 guidance.
+
+Three clocks, never mixed up:
+
+- the autopilot's time (time_boot_ms · 1000, :attr:`CompanionProcess.t_us`) names a frame
+  towards the autopilot (the lockstep ack and tick), paces the heartbeat and measures the
+  autopilot's silence;
+- the guidance time (the core's clock) runs the guidance, stamps the coordination messages
+  and orders the coordination inbox;
+- the session time, the autopilot's time minus the stand-in's boot time the mission gives
+  (``aircraft[].standin.boot_s``, a SITL artefact: 0, i.e. the autopilot's time, next to a
+  real autopilot), places the mission's fault timeline, drives the signing clock and stamps
+  the logs, so that a session's run folder is in simulated time.
 
 In lockstep, a ``CPF_LOCKSTEP_TICK`` in place of telemetry (the mission cut the autopilot
 link, :mod:`cpf_guidance.link.lockstep`) gives it the time: it declares the autopilot lost
@@ -58,8 +72,9 @@ from cpf_guidance.link.companion_core import (
 )
 from cpf_guidance.link.lockstep import is_lockstep_tick, lockstep_ack
 from cpf_guidance.link.neighbours import NeighbourLink
+from cpf_guidance.link.team_clock import ClockMode
 from cpf_guidance.link.udp import Address, DatagramSocket, LinkUrl, Scheme, TlogWriter, parse_url
-from cpf_guidance.mission import Mission, build_agent_params, mission_graph
+from cpf_guidance.mission import Mission, build_agent_params, mission_graph, standin_boot_us
 from cpf_guidance.runfolder import TeamLog
 from cpf_guidance.runtime import JsonLines, ParentWatch, StopSignals
 from cpf_guidance.security import read_key, signing_config
@@ -93,6 +108,7 @@ class CompanionOptions:
     startup_retry_s: float = 2.0
     autopilot_timeout_s: float = 1.0  # silence after which the autopilot is lost
     peer_relearn_s: float = 2.0  # udpin: a new autopilot address is taken after this silence
+    clock: ClockMode | None = None  # the guidance's time base; None: the mission's session.clock
 
 
 def neighbour_addresses(mission: Mission, aid: int) -> dict[int, Address]:
@@ -200,9 +216,12 @@ class CompanionProcess:
         spec = m.aircraft_by_id(aid)
         o = m.origin
         self.agent = Agent(build_agent_params(m, aid))
+        clock = opts.clock if opts.clock is not None else ClockMode(m.session.clock)
         self.cfg = CompanionConfig(aid, m.guidance.rate_hz, o.lat_deg, o.lon_deg, o.alt_m,
                                    autopilot_system_id=opts.autopilot_system_id,
-                                   autopilot_component_id=opts.autopilot_component_id)
+                                   autopilot_component_id=opts.autopilot_component_id,
+                                   clock=clock)
+        self.boot_us = standin_boot_us(m, aid)  # autopilot time − session time (SITL)
         self.core = CompanionCore(self.agent, self.cfg)
         neighbours = neighbour_addresses(m, aid)
         bind_port = spec.link.coordination_port
@@ -244,6 +263,7 @@ class CompanionProcess:
                                        {"aircraft": aid})
         self.report = JsonLines() if opts.report_json else None
         self.t_us = 0  # the autopilot's time as last seen
+        self._said_no_clock = False
         self.next_heartbeat_us = 0
         self.clock_backwards = 0
         self.stopped_by = ""
@@ -258,25 +278,32 @@ class CompanionProcess:
         return w
 
     # ------------------------------------------------------------------ sending
-    def _signing_clock(self, t_us: int) -> None:
-        """Signing time stamps follow the session clock (epoch + autopilot time), or the wall
+    def _session_us(self, autopilot_us: int) -> int:
+        """Session time of an autopilot time (see the module: the SITL's simulated time;
+        0 before the autopilot's first telemetry)."""
+        return max(autopilot_us - self.boot_us, 0)
+
+    def _signing_clock(self, autopilot_us: int) -> None:
+        """Signing time stamps follow the session clock (epoch + session time), or the wall
         clock when the mission gives no epoch (next to a real autopilot)."""
+        t_us = self._session_us(autopilot_us)
         if self.signing_epoch is None:
             t_us = int((time.monotonic() - self._wall0) * 1e6)
         self.autopilot.codec.advance_signing_clock(t_us)
         self.neighbours.codec.advance_signing_clock(t_us)
 
-    def _send_coord(self, t_us: int, outbound) -> int:
-        """Coordination datagrams of the frame at ``t_us`` (none while silenced)."""
+    def _send_coord(self, autopilot_us: int, outbound) -> int:
+        """Coordination datagrams of the frame at ``autopilot_us`` (none while silenced)."""
         if not outbound:
             return 0
+        t_us = self._session_us(autopilot_us)
         if self.timeline.silenced(self.aid, t_us):
             self.neighbours.silence(outbound)
             return 0
         return self.neighbours.send(t_us, outbound)
 
-    def _send_autopilot(self, t_us: int, msgs) -> bool:
-        return self.autopilot.send(t_us, msgs)
+    def _send_autopilot(self, autopilot_us: int, msgs) -> bool:
+        return self.autopilot.send(self._session_us(autopilot_us), msgs)
 
     # ------------------------------------------------------------------ messages
     def _heartbeat(self) -> cpfmav.MAVLink_message:
@@ -335,7 +362,8 @@ class CompanionProcess:
                 last = core.last_step_ms
                 if last is not None and m.time_boot_ms < last:
                     self.clock_backwards += 1
-                    continue
+                    if core.cfg.clock is ClockMode.AUTOPILOT:
+                        continue  # (unix: the core holds until the time base moves on)
                 self.t_us = m.time_boot_ms * 1000
                 self._streaming = self._startup_wall is not None  # at the rates we asked
                 self._last_gpi_wall = now
@@ -343,8 +371,9 @@ class CompanionProcess:
         return tick
 
     def _tick(self, t_us: int) -> None:
-        """Lockstep, autopilot link cut: frame ``t_us`` without telemetry (see
-        :mod:`cpf_guidance.link.lockstep`); as the in-process road's companion does."""
+        """Lockstep, autopilot link cut: frame ``t_us`` (the stand-in's autopilot time)
+        without telemetry (see :mod:`cpf_guidance.link.lockstep`); as the in-process road's
+        companion does."""
         self.ticks += 1
         self._signing_clock(t_us)
         n = 0
@@ -356,27 +385,33 @@ class CompanionProcess:
 
     def _step(self) -> None:
         core = self.core
-        t_us = core.due_t_us
-        assert t_us is not None
-        inbox = self.neighbours.drain(t_us)
+        ap_us = core.due_autopilot_us
+        assert ap_us is not None
+        t_us = core.due_t_us  # None: no guidance this frame (no time base yet)
+        inbox = self.neighbours.drain(t_us) if t_us is not None else []
         step = core.poll(inbox)
         assert step is not None
         if self.status is not None:
             from cpf_guidance.sitl.records import status_row
-            self.status.write(status_row(t_us, step.status))
-        self._signing_clock(t_us)
-        n = self._send_coord(t_us, step.to_neighbours)
+            self.status.write(status_row(self._session_us(ap_us), step.status))
+        if step.state is EngageState.WAITING_CLOCK and not self._said_no_clock:
+            self._said_no_clock = True
+            print(f"cpf companion: aircraft {self.aid}: clock unix: no UNIX time from the "
+                  f"autopilot yet (SYSTEM_TIME.time_unix_usec = 0: no GPS time); not flying "
+                  f"until it comes", file=sys.stderr)
+        self._signing_clock(ap_us)
+        n = self._send_coord(ap_us, step.to_neighbours)
         out = list(step.to_autopilot)
-        if t_us >= self.next_heartbeat_us:
+        if ap_us >= self.next_heartbeat_us:
             out.append(self._heartbeat())
-            self.next_heartbeat_us = t_us + 1_000_000
+            self.next_heartbeat_us = ap_us + 1_000_000
         if self.opts.lockstep:
-            out.append(lockstep_ack(t_us, self.cfg.target_system,
+            out.append(lockstep_ack(ap_us, self.cfg.target_system,
                                     self.cfg.autopilot_component_id, coord_sent=n))
-        self._send_autopilot(t_us, out)
+        self._send_autopilot(ap_us, out)
         if self.report is not None:
-            self.report.maybe(aircraft=self.aid, t_us=t_us, state=step.state.value,
-                              events=self.agent.coord.counters.events)
+            self.report.maybe(aircraft=self.aid, t_us=self._session_us(ap_us),
+                              state=step.state.value, events=self.agent.coord.counters.events)
 
     # ------------------------------------------------------------------ loop
     def run(self, signals: StopSignals) -> None:
@@ -393,10 +428,10 @@ class CompanionProcess:
                 self.stopped_by = "parent_died"
                 break
             if nl in ready:
-                nl.poll(self.t_us)
+                nl.poll(self._session_us(self.t_us))
             if ap in ready:
                 now = time.monotonic()
-                for msgs in ap.receive(self.t_us):
+                for msgs in ap.receive(self._session_us(self.t_us)):
                     tick = self._feed(msgs, now)
                     if self.core.step_due:
                         self._step()
@@ -407,11 +442,11 @@ class CompanionProcess:
 
     # ------------------------------------------------------------------ results
     def result(self) -> dict:
-        from cpf_guidance.simulate import collect_totals, companion_extra
+        from cpf_guidance.simulate import collect_totals, companion_extra, session_shift_us
         from cpf_guidance.sitl.records import events_to_json, totals_to_json
 
         log = TeamLog(self.opts.mission)
-        collect_totals(log, self.aid, self.agent)
+        collect_totals(log, self.aid, self.agent, session_shift_us(self.core, self.boot_us))
         c = self.core.counters
         ap, nl = self.autopilot, self.neighbours
         return {
@@ -420,7 +455,7 @@ class CompanionProcess:
             "stopped_by": self.stopped_by,
             "state": self.core.state.value,
             "totals": totals_to_json(log.totals[self.aid]),
-            "extra": companion_extra(self.core),
+            "extra": companion_extra(self.core, self.boot_us),
             "events": events_to_json(log.events[self.aid]),
             "companion": {
                 "steps": c.steps, "roll_commands": c.roll_commands,
@@ -429,6 +464,7 @@ class CompanionProcess:
                 "dropped_before_engage": c.dropped_before_engage,
                 "clock_backwards": self.clock_backwards,
                 "invalid_telemetry": c.invalid_telemetry, "ticks": self.ticks,
+                "waiting_clock": c.waiting_clock, "clock_held": c.clock_held,
             },
             "autopilot_link": {
                 "frames_in": ap.codec.counters.frames_in, "frames_out": ap.codec.counters.frames_out,

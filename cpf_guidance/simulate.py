@@ -11,6 +11,7 @@ from __future__ import annotations
 import enum
 import math
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Callable, Protocol
 
@@ -123,7 +124,8 @@ def run_inprocess(mission: Mission, model: str | None = None, out: Path | None =
                    mininterval=0.5, leave=False)
     runner = _direct_frames if road is Road.DIRECT else _autopilot_frames
     outcome, reason = RunOutcome.COMPLETED, ""
-    for k, failed in runner(mission, vehicles, agents, bus, log, n_frames, timeline):
+    shifts: dict[int, int] = {}  # guidance minus session time of each agent (autopilot road)
+    for k, failed in runner(mission, vehicles, agents, bus, log, n_frames, timeline, shifts):
         if bar is not None and k % 50 == 0:
             bar.update(50 if k else 1)
         if failed is not None:
@@ -136,7 +138,7 @@ def run_inprocess(mission: Mission, model: str | None = None, out: Path | None =
     if bar is not None:
         bar.close()
     for aid, agent in agents.items():
-        collect_totals(log, aid, agent)
+        collect_totals(log, aid, agent, shifts.get(aid, 0))
     summary = summarize(log, model=model, transport="inproc",
                         wall_s=time.perf_counter() - wall0, outcome=outcome, reason=reason,
                         extra={"road": road.value,
@@ -153,8 +155,18 @@ def bus_for(mission: Mission) -> InMemoryBus:
     return InMemoryBus(mission.frame_us, network=network_faults(mission))
 
 
-def collect_totals(log: TeamLog, aid: int, agent: Agent) -> None:
-    """Copy an agent's counters and events into the run log (both transports use it)."""
+def session_shift_us(core, boot_us: int = 0) -> int:
+    """Guidance time minus session time (µs) of a companion core whose stand-in booted
+    ``boot_us`` before the session: its clock's offset plus the boot time (0 when every
+    clock is the session's; 0 as well for a unix clock whose UNIX time at t = 0 is the team
+    epoch). A clock never learnt counts as the autopilot's."""
+    off = core.clock.offset_us
+    return (off if off is not None else 0) + boot_us
+
+
+def collect_totals(log: TeamLog, aid: int, agent: Agent, shift_us: int = 0) -> None:
+    """Copy an agent's counters and events into the run log (both transports use it); the
+    agent's times (its guidance clock) are moved back by ``shift_us`` into session time."""
     c = agent.coord.counters
     tot = log.totals[aid]
     tot.events, tot.refreshes = c.events, c.refreshes
@@ -167,6 +179,10 @@ def collect_totals(log: TeamLog, aid: int, agent: Agent) -> None:
     tot.vr_saturated_s = c.vr_saturated_s
     tot.dropped = list(c.dropped)
     log.events[aid] = list(agent.coord.events)
+    if shift_us:
+        shift_s = shift_us / 1e6
+        tot.dropped = [(t - shift_s, j, why) for t, j, why in tot.dropped]
+        log.events[aid] = [replace(e, t_s=e.t_s - shift_s) for e in log.events[aid]]
 
 
 def _advance_all(vehicles, frame_us):
@@ -179,7 +195,7 @@ def _advance_all(vehicles, frame_us):
     return failed
 
 
-def _direct_frames(mission, vehicles, agents, bus, log, n_frames, timeline):
+def _direct_frames(mission, vehicles, agents, bus, log, n_frames, timeline, shifts):
     frame_us = mission.frame_us
     for k in range(n_frames):
         t_us = k * frame_us
@@ -207,7 +223,7 @@ def _send(bus, timeline, t_us, aid, outgoing) -> None:
 AUTOPILOT_TIMEOUT_US = 1_000_000  # a companion declares its autopilot lost after 1 s of silence
 
 
-def _autopilot_frames(mission, vehicles, agents, bus, log, n_frames, timeline):
+def _autopilot_frames(mission, vehicles, agents, bus, log, n_frames, timeline, shifts):
     from cpf_guidance.link.arduplane import PlaneMode
     from cpf_guidance.link.codec import LinkCodec
     from cpf_guidance.link.companion_core import (
@@ -215,10 +231,14 @@ def _autopilot_frames(mission, vehicles, agents, bus, log, n_frames, timeline):
     )
     from cpf_guidance.sim.standin import build_standin
 
+    from cpf_guidance.link.team_clock import ClockMode
+
     o = mission.origin
+    clock = ClockMode(mission.session.clock)
     standins = {aid: build_standin(mission, aid, vehicles[aid]) for aid in agents}
     cores = {aid: CompanionCore(agents[aid], CompanionConfig(
-        aid, mission.guidance.rate_hz, o.lat_deg, o.lon_deg, o.alt_m)) for aid in agents}
+        aid, mission.guidance.rate_hz, o.lat_deg, o.lon_deg, o.alt_m, clock=clock))
+        for aid in agents}
     # commands go through bytes (the wire's float32 rounding); telemetry messages are built
     # from already-quantized fields and pass as objects, which is exact
     up = {aid: LinkCodec(aid, ONBOARD_COMPONENT_ID) for aid in agents}
@@ -240,15 +260,20 @@ def _autopilot_frames(mission, vehicles, agents, bus, log, n_frames, timeline):
                                    cores, pending, heard_us, to_standin)
     finally:
         for aid, core in cores.items():
-            log.totals[aid].extra.update(companion_extra(core))
+            log.totals[aid].extra.update(companion_extra(core, standins[aid].boot_us))
+            shifts[aid] = session_shift_us(core, standins[aid].boot_us)
 
 
-def companion_extra(core) -> dict:
-    """A companion core's per-aircraft summary entries (the SITL's companions report the same)."""
-    return {"autopilot_lost_s": [seconds(t) for t in core.counters.autopilot_lost],
-            "autopilot_back_s": [seconds(t) for t in core.counters.autopilot_back],
-            "speed_commands": core.counters.speed_commands,
-            "final_state": core.state.value}
+def companion_extra(core, boot_us: int = 0) -> dict:
+    """A companion core's per-aircraft summary entries (the SITL's companions report the
+    same); times in session time (autopilot time minus the stand-in's ``boot_us``)."""
+    c = core.counters
+    return {"autopilot_lost_s": [seconds(t - boot_us) for t in c.autopilot_lost],
+            "autopilot_back_s": [seconds(t - boot_us) for t in c.autopilot_back],
+            "speed_commands": c.speed_commands,
+            "final_state": core.state.value,
+            "clock": {**core.clock.report(), "waiting_frames": c.waiting_clock,
+                      "held_frames": c.clock_held}}
 
 
 def _autopilot_loop(mission, vehicles, bus, log, n_frames, timeline, standins, cores, pending,
@@ -274,15 +299,16 @@ def _autopilot_loop(mission, vehicles, bus, log, n_frames, timeline, standins, c
                 for m in telemetry:
                     core.on_autopilot(m)
                 heard_us[aid] = t_us
-                step = core.poll(news)
+                ran = core.due_t_us is not None  # else no time base: the news wait
+                step = core.poll(news if ran else [])
                 if step is None:
                     raise RuntimeError(f"aircraft {aid}: no telemetry for the frame at {t_s} s")
-                pending[aid] = []
+                pending[aid] = [] if ran else news
                 _send(bus, timeline, t_us, aid, list(step.to_neighbours))
                 to_standin(aid, t_us, step.to_autopilot)
             else:
                 if alive and t_us - heard_us[aid] >= AUTOPILOT_TIMEOUT_US:
-                    lost = core.autopilot_lost(t_us)
+                    lost = core.autopilot_lost(standin.autopilot_us(t_us))
                     _send(bus, timeline, t_us, aid, list(lost.to_neighbours))
                 pending[aid] = news if alive else []
                 to_standin(aid, t_us, [], deliver_replies=False)

@@ -8,7 +8,9 @@ disagree by); the time stamp may be neither in the future (beyond a clock tolera
 older than ``max_age_s``; sequence numbers must increase per sender and per kind. A rejected
 message is counted by :class:`RejectReason` and dropped; nothing raises.
 
-The guard is sans-IO and owns no clock: ``now_s`` is the receiving agent's autopilot time.
+The guard is sans-IO and owns no clock: ``now_s`` is the receiving agent's guidance time
+(its companion's clock: the autopilot's time, or the team's UNIX time; the stamps must be on
+the same time base for the window to mean anything).
 """
 
 from __future__ import annotations

@@ -6,10 +6,18 @@ against the same autopilot stand-in without sockets, so both fly with the same n
 
 - On start it asks for the streams it needs at the guidance rate (MAV_CMD_SET_MESSAGE_INTERVAL:
   GLOBAL_POSITION_INT, ATTITUDE, VFR_HUD, LOCAL_POSITION_NED, WIND; SYSTEM_TIME at 1 Hz).
-- It runs on the autopilot's clock: a guidance step is due when a GLOBAL_POSITION_INT with a
-  new ``time_boot_ms`` has arrived (an ArduPlane-like stand-in sends it after the frame's other
-  streams); the estimate comes from it and the latest ATTITUDE, VFR_HUD, WIND and
-  LOCAL_POSITION_NED (:func:`~cpf_guidance.link.telemetry.estimate_from_telemetry`).
+- A frame is due when a GLOBAL_POSITION_INT with a new ``time_boot_ms`` has arrived (an
+  ArduPlane-like stand-in sends it after the frame's other streams); the estimate comes from
+  it and the latest ATTITUDE, VFR_HUD, WIND and LOCAL_POSITION_NED
+  (:func:`~cpf_guidance.link.telemetry.estimate_from_telemetry`).
+- Its guidance and its time stamps run on a :class:`~cpf_guidance.link.team_clock.TeamClock`
+  (``CompanionConfig.clock``): the autopilot's clock (time_boot_ms, the default) or UNIX
+  time learnt from SYSTEM_TIME (``unix``: what a real team flies on). Until the ``unix``
+  time base is known a due frame runs no guidance (state WAITING_CLOCK, nothing sent), and
+  a frame whose guidance time is not after the last step's (the time base jumped back, the
+  autopilot rebooted) is held, never stepped backwards; both are counted. A frame is always
+  named by its autopilot time (``CompanionStep.autopilot_us``: the lockstep's frame
+  identity), whatever the guidance clock.
 - It never arms, takes off or changes mode: it engages when the autopilot's HEARTBEAT says
   GUIDED (ArduPlane custom_mode 15) and only then. Out of GUIDED it stops commanding and tells
   its neighbours it left (CPF_EVENT with LEAVING); back in GUIDED it rejoins.
@@ -33,6 +41,7 @@ from cpf_guidance.link.codec import (
     guided_change_altitude, guided_change_speed, set_attitude_target_roll, set_message_interval,
     telemetry_from_mavlink,
 )
+from cpf_guidance.link.team_clock import ClockMode, TeamClock
 from cpf_guidance.link.telemetry import (
     Attitude, GlobalPositionInt, LocalPositionNed, VfrHud, Wind, estimate_from_telemetry,
 )
@@ -56,6 +65,7 @@ _TELEMETRY_SLOT: dict[int, str] = {
 
 class EngageState(enum.Enum):
     WAITING_TELEMETRY = "waiting_telemetry"
+    WAITING_CLOCK = "waiting_clock"  # telemetry flows, the unix time base is not known yet
     WAITING_GUIDED = "waiting_guided"
     ENGAGED = "engaged"
     DISENGAGED = "disengaged"  # was engaged, the autopilot left GUIDED
@@ -73,6 +83,7 @@ class CompanionConfig:
     autopilot_component_id: int = 1
     airspeed_step_mps: float = 0.1
     altitude_step_m: float = 0.5
+    clock: ClockMode = ClockMode.AUTOPILOT  # the guidance's time base (team_clock)
 
     @property
     def target_system(self) -> int:
@@ -81,13 +92,19 @@ class CompanionConfig:
 
 @dataclass(frozen=True, slots=True)
 class CompanionStep:
-    """One guidance step: what to send to the autopilot, what to send to the neighbours."""
+    """One frame: what to send to the autopilot, what to send to the neighbours.
 
-    t_us: int
+    ``t_us`` is the guidance time of the step (None: no guidance ran, the time base is
+    unknown or went back); ``autopilot_us`` the autopilot's time of the frame
+    (time_boot_ms · 1000), which names the frame towards the autopilot.
+    """
+
+    t_us: int | None
     to_autopilot: tuple[cpfmav.MAVLink_message, ...]
     to_neighbours: tuple[Outbound, ...]
     status: AgentStatus | None
     state: EngageState
+    autopilot_us: int
 
 
 @dataclass
@@ -99,9 +116,11 @@ class CompanionCounters:
     acks: Counter = field(default_factory=Counter)  # (command, result) → count
     dropped_before_engage: int = 0
     mode_changes: list[tuple[int, int]] = field(default_factory=list)  # (t_us, custom_mode)
-    autopilot_lost: list[int] = field(default_factory=list)  # t_us of each loss
-    autopilot_back: list[int] = field(default_factory=list)  # t_us of each recovery
+    autopilot_lost: list[int] = field(default_factory=list)  # autopilot µs of each loss
+    autopilot_back: list[int] = field(default_factory=list)  # autopilot µs of each recovery
     invalid_telemetry: int = 0  # steps skipped: the telemetry gave a non-finite estimate
+    waiting_clock: int = 0  # frames without guidance: no time base yet (unix clock)
+    clock_held: int = 0  # frames without guidance: the guidance time did not advance
 
 
 def _finite_estimate(est) -> bool:
@@ -125,6 +144,8 @@ class CompanionCore:
         self._wind: Wind | None = None
         self._lpn: LocalPositionNed | None = None
         self._last_step_ms: int | None = None
+        self._last_t_us: int | None = None  # guidance time of the last step run
+        self.clock = TeamClock(config.clock)
         self._sent_airspeed: float | None = None
         self._sent_altitude: float | None = None
         self._ever_engaged = False
@@ -153,32 +174,51 @@ class CompanionCore:
         if mid == cpfmav.MAVLINK_MSG_ID_COMMAND_ACK:
             self.counters.acks[(int(msg.command), int(msg.result))] += 1
             return
+        if mid == cpfmav.MAVLINK_MSG_ID_SYSTEM_TIME:
+            self.clock.on_system_time(int(msg.time_unix_usec), int(msg.time_boot_ms))
+            return
         slot = _TELEMETRY_SLOT.get(mid)
         if slot is not None:
             setattr(self, slot, telemetry_from_mavlink(msg))
 
-    def autopilot_lost(self, t_us: int) -> CompanionStep:
+    def autopilot_lost(self, autopilot_us: int) -> CompanionStep:
         """The transport has heard nothing from the autopilot for too long (its own clock
-        decides): stop commanding, say so (state AUTOPILOT_LOST, and LEAVING to the
-        neighbours), and resume when telemetry comes back."""
+        decides; ``autopilot_us`` is the autopilot time it has reached): stop commanding,
+        say so (state AUTOPILOT_LOST, and LEAVING to the neighbours), and resume when
+        telemetry comes back."""
         out: list[Outbound] = []
+        t_us = self.clock.guidance_us(autopilot_us)
         if self.state is not EngageState.AUTOPILOT_LOST:
-            self.counters.autopilot_lost.append(t_us)
-            if self.state is EngageState.ENGAGED:
+            self.counters.autopilot_lost.append(autopilot_us)
+            if self.state is EngageState.ENGAGED and t_us is not None:
                 out = self.agent.disengage(t_us / 1_000_000)
             self.state = EngageState.AUTOPILOT_LOST
             self._sent_airspeed = self._sent_altitude = None
-        return CompanionStep(t_us, (), tuple(out), None, self.state)
+        return CompanionStep(t_us, (), tuple(out), None, self.state, autopilot_us)
 
     @property
     def step_due(self) -> bool:
+        """A frame is due (new telemetry); :meth:`poll` then returns a step, with or without
+        guidance (see :attr:`due_t_us`)."""
         return (self._gpi is not None and self._att is not None and self._hud is not None
                 and self._gpi.time_boot_ms != self._last_step_ms)
 
     @property
-    def due_t_us(self) -> int | None:
-        """Autopilot time (µs) of the step :meth:`poll` would run now, None if none is due."""
+    def due_autopilot_us(self) -> int | None:
+        """Autopilot time (µs, time_boot_ms · 1000) of the frame due now, None if none is."""
         return self._gpi.time_boot_ms * 1000 if self.step_due else None  # type: ignore[union-attr]
+
+    @property
+    def due_t_us(self) -> int | None:
+        """Guidance time (µs) of the step :meth:`poll` would run now; None if no frame is
+        due or if the due frame runs no guidance (no time base yet, or it did not advance)."""
+        ap = self.due_autopilot_us
+        if ap is None:
+            return None
+        t = self.clock.guidance_us(ap)
+        if t is None or (self._last_t_us is not None and t <= self._last_t_us):
+            return None
+        return t
 
     @property
     def last_step_ms(self) -> int | None:
@@ -192,15 +232,25 @@ class CompanionCore:
         if not self.step_due:
             return None
         assert self._gpi is not None and self._att is not None and self._hud is not None
+        t_us = self.due_t_us
         self._last_step_ms = self._gpi.time_boot_ms
-        t_us = self._gpi.time_boot_ms * 1000
+        ap_us = self._gpi.time_boot_ms * 1000
+        if t_us is None:  # no guidance this frame: wait for the time base, never go back
+            if not self.clock.known:
+                self.counters.waiting_clock += 1
+                if self.state is EngageState.WAITING_TELEMETRY:
+                    self.state = EngageState.WAITING_CLOCK
+            else:
+                self.counters.clock_held += 1
+            return CompanionStep(None, (), (), None, self.state, ap_us)
+        self._last_t_us = t_us
         t_s = t_us / 1_000_000
         self.counters.steps += 1
         guided = self._mode == GUIDED_MODE
         to_ap: list[cpfmav.MAVLink_message] = []
         out: list[Outbound] = []
         if self.state is EngageState.AUTOPILOT_LOST:
-            self.counters.autopilot_back.append(t_us)
+            self.counters.autopilot_back.append(ap_us)
             self.state = EngageState.DISENGAGED if self._ever_engaged else \
                 EngageState.WAITING_GUIDED
         if not guided:
@@ -208,13 +258,13 @@ class CompanionCore:
                 out = self.agent.disengage(t_s)
                 self.state = EngageState.DISENGAGED
                 self._sent_airspeed = self._sent_altitude = None
-            elif self.state is EngageState.WAITING_TELEMETRY:
+            elif self.state in (EngageState.WAITING_TELEMETRY, EngageState.WAITING_CLOCK):
                 self.state = EngageState.WAITING_GUIDED
             if self.agent.coord.started:
                 out += self.agent.absorb(t_s, inbox)
             elif inbox:
                 self.counters.dropped_before_engage += len(inbox)
-            return CompanionStep(t_us, (), tuple(out), None, self.state)
+            return CompanionStep(t_us, (), tuple(out), None, self.state, ap_us)
         if self.state is EngageState.DISENGAGED:
             out = self.agent.reengage(t_s)
         self.state = EngageState.ENGAGED
@@ -229,11 +279,11 @@ class CompanionCore:
         if est is None or not _finite_estimate(est):
             # never fly on NaN: hold, say nothing (the autopilot lapses to loiter in 3 s)
             self.counters.invalid_telemetry += 1
-            return CompanionStep(t_us, (), tuple(out), None, self.state)
+            return CompanionStep(t_us, (), tuple(out), None, self.state, ap_us)
         cmd, more = self.agent.step(t_s, est, inbox)
         if not math.isfinite(cmd.roll_rad + cmd.airspeed_mps + cmd.altitude_m):
             self.counters.invalid_telemetry += 1
-            return CompanionStep(t_us, (), tuple(out + more), None, self.state)
+            return CompanionStep(t_us, (), tuple(out + more), None, self.state, ap_us)
         out += more
         ts, tc = self.cfg.target_system, self.cfg.autopilot_component_id
         to_ap.append(set_attitude_target_roll(cmd.roll_rad, self._gpi.time_boot_ms, ts, tc))
@@ -249,4 +299,5 @@ class CompanionCore:
             to_ap.append(guided_change_altitude(alt, ts, tc, frame=cpfmav.MAV_FRAME_GLOBAL))
             self._sent_altitude = alt
             self.counters.altitude_commands += 1
-        return CompanionStep(t_us, tuple(to_ap), tuple(out), self.agent.status, self.state)
+        return CompanionStep(t_us, tuple(to_ap), tuple(out), self.agent.status, self.state,
+                            ap_us)

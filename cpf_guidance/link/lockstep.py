@@ -2,7 +2,12 @@
 
 A lockstep SITL session is deterministic because every hand-off between processes is an
 explicit, ordered message, never a race against the wall clock. With frame k at simulated
-time t_k = k · frame_us:
+time t_k = k · frame_us, a stand-in's own clock reads a_k = t_k + its boot time
+(``aircraft[].standin.boot_s``, 0 by default): that is its telemetry's time_boot_ms, and
+the protocol names frame k by a_k (the stand-in's clock, never a companion's guidance
+clock). A companion's guidance time of frame k is g_k = a_k + its clock's offset
+(:mod:`cpf_guidance.link.team_clock`: 0 on the autopilot clock; with the unix clock
+UNIX(t_k) − the team epoch, the same for every aircraft).
 
 1. Start. A companion sends its start-up requests (MAV_CMD_SET_MESSAGE_INTERVAL, ...) and
    then ``CPF_LOCKSTEP_ACK(time_usec=0, flags=START)``. The stand-in takes the messages up to
@@ -15,10 +20,12 @@ time t_k = k · frame_us:
    every mirror (a GCS).
 3. Companion. On that datagram the companion feeds every message to its core, then (its
    GLOBAL_POSITION_INT has a new time_boot_ms) drains its coordination socket, keeps aside
-   every message stamped t ≥ t_k (a faster neighbour already working on frame k), sorts the
+   every message stamped t ≥ g_k (a faster neighbour already working on frame k), sorts the
    rest by (stamp, sender) and steps the guidance. It then sends, in this order: each
    coordination datagram to its neighbour's address; ONE datagram to the autopilot holding
-   its commands (and its 1 Hz HEARTBEAT) followed by ``CPF_LOCKSTEP_ACK(time_usec=t_k)``.
+   its commands (and its 1 Hz HEARTBEAT) followed by ``CPF_LOCKSTEP_ACK(time_usec=a_k)``.
+   A companion with no time base yet (unix clock, no GPS time) runs no guidance and sends
+   the ack alone.
 4. Barrier. The stand-in applies every companion's commands only when all acks for t_k are
    in, then logs the frame and advances every vehicle by one frame.
 
@@ -28,8 +35,15 @@ that ack; on loopback a datagram is in the receiver's queue when ``sendto`` retu
 companion j sees i's frame-k messages before telemetry k+1. The hold-back rule makes the
 other direction exact. This is the in-process bus's rule (delivered at k+1, sorted by
 (stamp, sender)), so a lockstep session and ``run_inprocess(road="autopilot")`` give the
-same events bit for bit. A message arriving late (stamped before t_{k−1} without any
+same events bit for bit. A message arriving late (stamped before g_{k−1} without any
 injected delay) is counted as ``late`` by the receiver.
+
+The hold-back rule needs the team on one time base (g_k − t_k the same for every
+aircraft): one shared boot clock, or the unix clock. Stand-ins with different boot clocks
+flown on the autopilot clock break it, as they break the coordination itself: a message
+from an aircraft whose clock is ahead is held back until this one's clock catches up, one
+whose clock is behind may be used in the frame it was sent or in the next, as the
+processes happen to be scheduled (such a session is no longer deterministic).
 
 Faults of the mission's timeline (:class:`~cpf_guidance.faults.FaultTimeline`), as the
 in-process autopilot road flies them:
@@ -40,11 +54,11 @@ in-process autopilot road flies them:
   side a crash, but the process still writes its logs). The companion's last step is K − 1.
 - ``autopilot_link_cut`` on [S, E): the stand-in sends the companion no telemetry and
   applies none of its commands. Without telemetry a lockstep companion has no clock, so
-  instead the stand-in sends it ``CPF_LOCKSTEP_TICK(time_usec=t_k)`` (with the replies it
+  instead the stand-in sends it ``CPF_LOCKSTEP_TICK(time_usec=a_k)`` (with the replies it
   still owed from frame S − 1, on the first cut frame): a lockstep artefact that carries
   no telemetry. On a tick the companion declares its autopilot lost once
-  ``t_k − (its last telemetry) ≥ 1 s`` (sending LEAVING to its neighbours first, like a
-  frame's coordination), then acknowledges the frame with ``CPF_LOCKSTEP_ACK(t_k)`` alone.
+  ``a_k − (its last telemetry) ≥ 1 s`` (sending LEAVING to its neighbours first, like a
+  frame's coordination), then acknowledges the frame with ``CPF_LOCKSTEP_ACK(a_k)`` alone.
   From E on telemetry flows again and the companion resumes.
 - ``silence``: the companion sends no coordination datagram in the span (counted).
 

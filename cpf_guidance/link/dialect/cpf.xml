@@ -9,7 +9,11 @@
 
   Conventions shared by the CPF_* messages:
   - The sender is the MAVLink header's system id (the aircraft id of the mission).
-  - time_usec is the SENDER's autopilot clock (microseconds since its boot), not epoch.
+  - time_usec of CPF_EVENT/QUERY/REPLY is the SENDER's guidance clock: its autopilot's time
+    since boot (clock autopilot, the default: comparable between aircraft
+    only when they share one clock, as in the SITL), or UNIX time from its autopilot's GPS
+    time counted from 2020-01-01T00:00:00Z (clock unix: one time base for a real team;
+    cpf_guidance/link/team_clock.py). A team must use one of the two, all alike.
   - theta, v_r and q are double so that values cross the link bit-exactly: a SITL run
     reproduces an in-process run bit-identically.
   - target_system 0 means broadcast (every neighbour); target_component 0 means any.
@@ -55,7 +59,7 @@
   <messages>
     <message id="24000" name="CPF_EVENT">
       <description>A coordination update broadcast at the sender's event: its coordination state theta = gamma - s, the correction v_r it holds from now on, and q at the event. A neighbour reconstructs theta_j(t) = theta + (v_d + v_r)(t - time_usec) from it.</description>
-      <field type="uint64_t" name="time_usec" units="us">Sender's autopilot time of the event (time since its boot).</field>
+      <field type="uint64_t" name="time_usec" units="us">Sender's guidance time of the event (its autopilot's time since boot, or UNIX time since 2020-01-01 with the unix clock).</field>
       <field type="double" name="theta" units="m">Coordination state theta = gamma - s at the event, metres of the reference path.</field>
       <field type="double" name="v_r" units="m/s">Coordination correction held from the event on, m/s of gamma.</field>
       <field type="double" name="q" units="m">Disagreement q_i = sum over neighbours of (theta_i - theta_j) at the event.</field>
@@ -66,14 +70,14 @@
     </message>
     <message id="24001" name="CPF_QUERY">
       <description>The paper's query protocol: at its event the sender asks a neighbour for its current theta; answered with CPF_REPLY.</description>
-      <field type="uint64_t" name="time_usec" units="us">Sender's autopilot time of the query.</field>
+      <field type="uint64_t" name="time_usec" units="us">Sender's guidance time of the query.</field>
       <field type="uint32_t" name="seq">Sender's query sequence number.</field>
       <field type="uint8_t" name="target_system">Neighbour asked.</field>
       <field type="uint8_t" name="target_component">Component addressed, 0 for any.</field>
     </message>
     <message id="24002" name="CPF_REPLY">
       <description>Answer to a CPF_QUERY: the replier's theta and held correction at time_usec.</description>
-      <field type="uint64_t" name="time_usec" units="us">Replier's autopilot time at which theta holds.</field>
+      <field type="uint64_t" name="time_usec" units="us">Replier's guidance time at which theta holds.</field>
       <field type="double" name="theta" units="m">Replier's coordination state at time_usec.</field>
       <field type="double" name="v_r" units="m/s">Replier's held coordination correction.</field>
       <field type="uint32_t" name="query_seq">seq of the CPF_QUERY answered.</field>
@@ -91,7 +95,7 @@
     </message>
     <message id="24011" name="CPF_LOCKSTEP_TICK">
       <description>Lockstep SITL only, a test artefact (never sent by or to a real autopilot): sent by an autopilot stand-in, in place of the frame's telemetry, to a companion whose autopilot link is cut by the mission's fault timeline. It carries no telemetry, only the frame's time, so that the companion can tell how long its autopilot has been silent in simulated time (it declares it lost after its timeout, as a real companion does by its own clock) and acknowledge the frame with CPF_LOCKSTEP_ACK.</description>
-      <field type="uint64_t" name="time_usec" units="us">Simulated time of the frame that has begun.</field>
+      <field type="uint64_t" name="time_usec" units="us">The stand-in's autopilot time (its time_boot_ms x 1000) of the frame that has begun.</field>
       <field type="uint8_t" name="target_system">Companion system id.</field>
       <field type="uint8_t" name="target_component">Companion component id.</field>
     </message>
