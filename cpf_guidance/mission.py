@@ -833,9 +833,6 @@ def _semantic_problems(m: Mission) -> list[Problem]:
     if c.vr_max_mps is not None and c.vr_max_mps >= m.speed.vd_mps:
         out.append(Problem("coordination.vr_max_mps",
                            "must be below speed.vd_mps (the virtual target would stop)"))
-    for k, a in enumerate(m.aircraft):
-        if a.start.airspeed_mps is None and a.airframe == "unicycle":
-            pass
     out += _link_problems(m)
     for k, a in enumerate(m.aircraft):
         b_ms = a.standin.boot_s * 1000.0

@@ -298,7 +298,3 @@ def read_events(folder: Path) -> dict[int, list[tuple[float, int]]]:
         for row in r:
             out.setdefault(int(row["aircraft"]), []).append((float(row["t_s"]), int(row["kind"])))
     return out
-
-
-def iter_ids(mission: Mission) -> Iterable[int]:
-    return (a.id for a in mission.aircraft)

@@ -229,9 +229,8 @@ def _autopilot_frames(mission, vehicles, agents, bus, log, n_frames, timeline, s
     from cpf_guidance.link.companion_core import (
         ONBOARD_COMPONENT_ID, CompanionConfig, CompanionCore,
     )
-    from cpf_guidance.sim.standin import build_standin
-
     from cpf_guidance.link.team_clock import ClockMode
+    from cpf_guidance.sim.standin import build_standin
 
     o = mission.origin
     clock = ClockMode(mission.session.clock)
@@ -256,8 +255,42 @@ def _autopilot_frames(mission, vehicles, agents, bus, log, n_frames, timeline, s
     for aid in agents:
         to_standin(aid, 0, cores[aid].startup_messages())
     try:
-        yield from _autopilot_loop(mission, vehicles, bus, log, n_frames, timeline, standins,
-                                   cores, pending, heard_us, to_standin)
+        frame_us = mission.frame_us
+        for k in range(n_frames):
+            t_us = k * frame_us
+            t_s = seconds(t_us)
+            inbox = bus.deliver(t_us)
+            for change in timeline.modes_at(t_us):
+                standins[change.aircraft].set_mode(PlaneMode[change.mode], t_us)
+            for aid in agents:
+                core, standin = cores[aid], standins[aid]
+                telemetry = standin.telemetry(t_us)
+                news = pending[aid] + inbox.get(aid, [])
+                alive = not timeline.killed(aid, t_us)
+                linked = not timeline.link_cut(aid, t_us)
+                step = None
+                if alive and linked:
+                    for m in telemetry:
+                        core.on_autopilot(m)
+                    heard_us[aid] = t_us
+                    ran = core.due_t_us is not None  # else no time base: the news wait
+                    step = core.poll(news if ran else [])
+                    if step is None:
+                        raise RuntimeError(
+                            f"aircraft {aid}: no telemetry for the frame at {t_s} s")
+                    pending[aid] = [] if ran else news
+                    _send(bus, timeline, t_us, aid, list(step.to_neighbours))
+                    to_standin(aid, t_us, step.to_autopilot)
+                else:
+                    if alive and t_us - heard_us[aid] >= AUTOPILOT_TIMEOUT_US:
+                        lost = core.autopilot_lost(standin.autopilot_us(t_us))
+                        _send(bus, timeline, t_us, aid, list(lost.to_neighbours))
+                    pending[aid] = news if alive else []
+                    to_standin(aid, t_us, [], deliver_replies=False)
+                cmd = standin.last_command
+                log.add(aid, t_s, vehicles[aid].truth(), step.status if step else None,
+                        cmd.altitude_m if cmd is not None else float("nan"))
+            yield k, _advance_all(vehicles, frame_us)
     finally:
         for aid, core in cores.items():
             log.totals[aid].extra.update(companion_extra(core, standins[aid].boot_us))
@@ -274,45 +307,3 @@ def companion_extra(core, boot_us: int = 0) -> dict:
             "final_state": core.state.value,
             "clock": {**core.clock.report(), "waiting_frames": c.waiting_clock,
                       "held_frames": c.clock_held}}
-
-
-def _autopilot_loop(mission, vehicles, bus, log, n_frames, timeline, standins, cores, pending,
-                    heard_us, to_standin):
-    from cpf_guidance.link.arduplane import PlaneMode
-
-    agents = cores
-    frame_us = mission.frame_us
-    for k in range(n_frames):
-        t_us = k * frame_us
-        t_s = seconds(t_us)
-        inbox = bus.deliver(t_us)
-        for change in timeline.modes_at(t_us):
-            standins[change.aircraft].set_mode(PlaneMode[change.mode], t_us)
-        for aid in agents:
-            core, standin = cores[aid], standins[aid]
-            telemetry = standin.telemetry(t_us)
-            news = pending[aid] + inbox.get(aid, [])
-            alive = not timeline.killed(aid, t_us)
-            linked = not timeline.link_cut(aid, t_us)
-            step = None
-            if alive and linked:
-                for m in telemetry:
-                    core.on_autopilot(m)
-                heard_us[aid] = t_us
-                ran = core.due_t_us is not None  # else no time base: the news wait
-                step = core.poll(news if ran else [])
-                if step is None:
-                    raise RuntimeError(f"aircraft {aid}: no telemetry for the frame at {t_s} s")
-                pending[aid] = [] if ran else news
-                _send(bus, timeline, t_us, aid, list(step.to_neighbours))
-                to_standin(aid, t_us, step.to_autopilot)
-            else:
-                if alive and t_us - heard_us[aid] >= AUTOPILOT_TIMEOUT_US:
-                    lost = core.autopilot_lost(standin.autopilot_us(t_us))
-                    _send(bus, timeline, t_us, aid, list(lost.to_neighbours))
-                pending[aid] = news if alive else []
-                to_standin(aid, t_us, [], deliver_replies=False)
-            cmd = standin.last_command
-            log.add(aid, t_s, vehicles[aid].truth(), step.status if step else None,
-                    cmd.altitude_m if cmd is not None else float("nan"))
-        yield k, _advance_all(vehicles, frame_us)

@@ -306,12 +306,6 @@ class Coordinator:
             return False
         return self._rule_due(t_s)
 
-    def scheduled_event_s(self, t_s: float) -> float:
-        """Self mode: the time of the next event as scheduled now (lower bound and refresh
-        applied); ``inf`` when none is due."""
-        rule = self._scheduled_rule_time(t_s)
-        return min(max(rule, self.t_k + self.p.lower_bound_s), self.t_k + self.p.refresh_s)
-
     # ----------------------------------------------------------------- events
     def _begin_event(self, t_s: float, kind: MessageKind) -> None:
         if self.p.protocol is ProtocolKind.QUERY and self.active_views():

@@ -20,7 +20,7 @@ import math
 from collections import Counter
 from dataclasses import dataclass, field
 
-from cpf_guidance.core.types import CoordMessage, CoordUpdate, StateQuery, StateReply
+from cpf_guidance.core.types import CoordMessage, CoordUpdate, StateReply
 
 __all__ = ["RejectReason", "GuardLimits", "MessageGuard", "limits_for"]
 

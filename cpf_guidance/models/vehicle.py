@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from cpf_guidance.core.types import AutopilotCommand, VehicleEstimate, seconds
+from cpf_guidance.core.types import G_MPS2, AutopilotCommand, VehicleEstimate, seconds
 from cpf_guidance.estimation import Estimator
 from cpf_guidance.models.unicycle import UnicycleParams, UnicycleState, rk4_step
 
@@ -47,7 +47,7 @@ class UnicycleVehicle:
             t_us=self.t_us, lat_deg=lat, lon_deg=lon, alt_msl_m=origin_alt_m + self.altitude_m,
             rel_alt_m=self.altitude_m, vn_mps=v * math.cos(psi), ve_mps=v * math.sin(psi),
             vd_mps=0.0, roll_rad=phi, pitch_rad=0.0, yaw_rad=psi,
-            r_radps=9.80665 * math.tan(phi) / max(v, self.p.v_floor_mps), airspeed_mps=v,
+            r_radps=G_MPS2 * math.tan(phi) / max(v, self.p.v_floor_mps), airspeed_mps=v,
             throttle_frac=min(max(vc / 30.0, 0.0), 1.0), north_m=n, east_m=e,
             down_m=-self.altitude_m)
 

@@ -28,7 +28,7 @@ import math
 from dataclasses import replace
 from typing import Iterable, Protocol
 
-from cpf_guidance.core.types import AutopilotCommand
+from cpf_guidance.core.types import G_MPS2, AutopilotCommand
 from cpf_guidance.estimation import TelemetryEstimator, noise_from_mission
 from cpf_guidance.link import cpfmav
 from cpf_guidance.link.arduplane import (
@@ -140,7 +140,7 @@ def build_standin(mission: Mission, aid: int, vehicle: StandInVehicle, t0_us: in
         home=Home(o.lat_deg, o.lon_deg, o.alt_m),
         airspeed_min_mps=lim.airspeed_min_mps, airspeed_max_mps=lim.airspeed_max_mps,
         airspeed_cruise_mps=cruise, roll_limit_rad=lim.bank_limit_rad,
-        loiter_radius_m=max(60.0, 1.5 * cruise * cruise / (9.80665 * math.tan(
+        loiter_radius_m=max(60.0, 1.5 * cruise * cruise / (G_MPS2 * math.tan(
             lim.bank_limit_rad))),
         unix_epoch_us=standin_unix_epoch_us(mission, aid),
     )
