@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 
 # the package's bytecode, as a regular pip install writes it: with PYTHONDONTWRITEBYTECODE
 # set, Python never caches it, and every process (4 in a SITL session) would compile the
-# generated MAVLink dialect (link/cpfmav.py, 2.3 MB) again, ~0.8 s each; up to date, ~0.1 s
+# generated MAVLink dialect (wire/cpfmav.py, 2.3 MB) again, ~0.8 s each; up to date, ~0.1 s
 bytecode: $(STAMP)
 	$(VENV)/bin/python -m compileall -q cpf_guidance
 

@@ -12,8 +12,8 @@ import argparse
 import math
 import socket
 
-from cpf_guidance.link.endpoints import parse_endpoint
-from cpf_guidance.link.udp import Scheme, parse_url
+from cpf_guidance.wire.endpoints import parse_endpoint
+from cpf_guidance.wire.udp import Scheme, parse_url
 
 __all__ = ["positive_float", "positive_int", "seed", "mavlink_id", "host", "gcs_url",
            "autopilot_url", "resolve_host"]
@@ -120,7 +120,7 @@ def gcs_url(text: str) -> str:
 def autopilot_url(text: str) -> str:
     """The companion's ``udpin://HOST:PORT``, ``udpout://HOST:PORT`` or ``tcp://HOST:PORT``,
     returned with the host resolved to its address (the autopilot's replies come from an
-    address, never a name), or ``serial:///dev/ttyX:BAUD`` (:mod:`cpf_guidance.link.endpoints`)."""
+    address, never a name), or ``serial:///dev/ttyX:BAUD`` (:mod:`cpf_guidance.wire.endpoints`)."""
     if text.strip().lower().startswith("serial:"):
         try:
             return str(parse_endpoint(text))

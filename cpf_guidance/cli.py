@@ -69,7 +69,7 @@ def check_model(mission, model: str) -> None:
     if model != "jsbsim":
         return
     from cpf_guidance.mission import airframe_spec
-    from cpf_guidance.sim.airframes import available_airframes, load_airframe
+    from cpf_guidance.vehicles.airframes import available_airframes, load_airframe
 
     without: dict[str, list[int]] = {}
     for a in mission.aircraft:
@@ -155,7 +155,7 @@ def _finish(args: argparse.Namespace, summary: dict) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     from cpf_guidance.runtime import StopSignals
-    from cpf_guidance.simulate import run_inprocess
+    from cpf_guidance.session.inprocess import run_inprocess
     # Ctrl-C / SIGTERM from here on: the run ends at a frame boundary, its folder written
     # (installed before the folder is made, so that its existence says so)
     signals = StopSignals()
@@ -180,7 +180,7 @@ def _load_session_mission(args: argparse.Namespace):
 
 
 def cmd_sitl(args: argparse.Namespace) -> int:
-    from cpf_guidance.sitl.session import SessionOptions, check_ports, run_session
+    from cpf_guidance.session.sitl import SessionOptions, check_ports, run_session
     mission = _load_session_mission(args)
     if args.autopilot == "arduplane":
         return _sitl_arduplane(args, mission)
@@ -201,13 +201,13 @@ def cmd_sitl(args: argparse.Namespace) -> int:
 
 
 def _sitl_arduplane(args: argparse.Namespace, mission) -> int:
-    """``cpf sitl --autopilot arduplane``: real ArduPlane SITL processes (sitl/arduplane.py)."""
+    """``cpf sitl --autopilot arduplane``: real ArduPlane SITL processes (session/arduplane.py)."""
     import os
 
-    from cpf_guidance.sitl.arduplane import (
+    from cpf_guidance.session.arduplane import (
         ArduPlaneOptions, Physics, arduplane_problems, check_binary, run_arduplane_session,
     )
-    from cpf_guidance.sitl.session import check_ports
+    from cpf_guidance.session.sitl import check_ports
     binary = args.arduplane or os.environ.get("CPF_ARDUPLANE")
     physics = Physics(args.physics)
     problems = [p for p in (check_binary(binary),) if p] + arduplane_problems(mission, physics)
@@ -231,7 +231,7 @@ def _folder(path: str | None, option: str) -> Path | None:
 
 
 def cmd_vehicle(args: argparse.Namespace) -> int:
-    from cpf_guidance.sitl.vehicle import VehicleOptions, run_vehicle
+    from cpf_guidance.standin.process import VehicleOptions, run_vehicle
     mission = load_mission(args.mission, list(args.set or []))
     model = args.model or mission.model.default
     check_model(mission, model)
@@ -258,9 +258,9 @@ def _log_to_stderr(logger_name: str, prefix: str) -> None:
 
 
 def cmd_companion(args: argparse.Namespace) -> int:
-    from cpf_guidance.companion import CompanionOptions, run_companion
-    from cpf_guidance.link.team_clock import ClockMode
-    _log_to_stderr("cpf_guidance.companion", "cpf companion: ")
+    from cpf_guidance.companion.process import CompanionOptions, run_companion
+    from cpf_guidance.companion.clock import ClockMode
+    _log_to_stderr("cpf_guidance.companion.process", "cpf companion: ")
     mission = load_mission(args.mission, list(args.set or []))
     if args.aircraft not in mission.ids:
         raise InputError(f"--aircraft {args.aircraft}: no aircraft with that id in "
@@ -278,7 +278,7 @@ def cmd_companion(args: argparse.Namespace) -> int:
 
 def _read_run_folder(folder: Path) -> dict:
     """The summary of a run folder that ``cpf report`` can draw; InputError if it is not one."""
-    from cpf_guidance.runfolder import read_timeseries
+    from cpf_guidance.session.runfolder import read_timeseries
     if not folder.is_dir():
         raise InputError(f"{folder}: not a folder")
     if not (folder / "summary.json").exists():
@@ -307,7 +307,7 @@ def _read_run_folder(folder: Path) -> dict:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from cpf_guidance.report import draw_plots
+    from cpf_guidance.session.report import draw_plots
     folder = Path(args.folder)
     summary = _read_run_folder(folder)
     files = draw_plots(folder)

@@ -5,15 +5,15 @@ import math
 
 import pytest
 
-import cpf_guidance.link.companion_core as companion_core
+import cpf_guidance.companion.core as companion_core
 from cpf_guidance.core.agent import Agent
 from cpf_guidance.core.atmosphere import eas2tas_isa
-from cpf_guidance.link import cpfmav
-from cpf_guidance.link.codec import guided_change_speed
-from cpf_guidance.link.companion_core import CompanionConfig, CompanionCore
+from cpf_guidance.wire import cpfmav
+from cpf_guidance.wire.codec import guided_change_speed
+from cpf_guidance.companion.core import CompanionConfig, CompanionCore
 from cpf_guidance.mission import build_agent_params, load_mission
-from cpf_guidance.simulate import make_unicycle_team, run_inprocess
-from cpf_guidance.sim.standin import build_standin
+from cpf_guidance.session.inprocess import make_unicycle_team, run_inprocess
+from cpf_guidance.standin.aircraft import build_standin
 
 HIGH = ["origin.alt_m=3000.0"]  # the default mission 3.1 km AMSL: TAS/EAS = 1.166
 

@@ -6,15 +6,15 @@ import pytest
 
 from cpf_guidance.core.agent import Agent
 from cpf_guidance.core.types import MessageKind
-from cpf_guidance.link import cpfmav
-from cpf_guidance.link.arduplane import PlaneMode
-from cpf_guidance.link.codec import LinkCodec
-from cpf_guidance.link.companion_core import (
+from cpf_guidance.wire import cpfmav
+from cpf_guidance.standin.endpoint import PlaneMode
+from cpf_guidance.wire.codec import LinkCodec
+from cpf_guidance.companion.core import (
     ONBOARD_COMPONENT_ID, CompanionConfig, CompanionCore, EngageState,
 )
 from cpf_guidance.mission import build_agent_params, load_mission
-from cpf_guidance.simulate import make_unicycle_team, run_inprocess
-from cpf_guidance.sim.standin import build_standin
+from cpf_guidance.session.inprocess import make_unicycle_team, run_inprocess
+from cpf_guidance.standin.aircraft import build_standin
 
 
 def test_autopilot_road_flies_the_paper_mission_like_the_direct_road():

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from cpf_guidance.bus import InMemoryBus, LinkFaults
+from cpf_guidance.mission.faults import LinkFaults
+from cpf_guidance.session.bus import InMemoryBus
 from cpf_guidance.core.types import CoordUpdate, Outbound
 
 

@@ -19,7 +19,7 @@ from cpf_guidance.campaign.results import build_table, write_table
 from cpf_guidance.campaign.spec import load_campaign
 from cpf_guidance.cli import main
 from cpf_guidance.mission import parse_mission
-from cpf_guidance.simulate import run_inprocess
+from cpf_guidance.session.inprocess import run_inprocess
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "mission_configs" / "paper_fig3.yaml"

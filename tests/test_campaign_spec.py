@@ -181,7 +181,7 @@ def test_shipped_default_robustness_is_valid():
 
 def test_flatten_summary_has_every_figure():
     from cpf_guidance.mission import load_mission
-    from cpf_guidance.simulate import run_inprocess
+    from cpf_guidance.session.inprocess import run_inprocess
 
     s, _ = run_inprocess(load_mission(PAPER, ["session.duration_s=1"]), plots=False)
     flat = flatten_summary(json.loads(json.dumps(s)))

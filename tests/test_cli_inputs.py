@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 from cpf_guidance.cli import main
-from cpf_guidance.link.udp import find_free_udp_ports
+from cpf_guidance.wire.udp import find_free_udp_ports
 
 ROOT = Path(__file__).resolve().parents[1]
 FIG3 = str(ROOT / "mission_configs" / "paper_fig3.yaml")

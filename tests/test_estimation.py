@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from cpf_guidance.core.types import VehicleEstimate
-from cpf_guidance.estimation import Estimator, NoiseSpec, TelemetryEstimator
-from cpf_guidance.geodesy import tangent_plane
-from cpf_guidance.link.telemetry import TelemetryInput
+from cpf_guidance.vehicles.estimation import Estimator, NoiseSpec, TelemetryEstimator
+from cpf_guidance.core.geodesy import tangent_plane
+from cpf_guidance.wire.telemetry import TelemetryInput
 
 
 def truth(k):

@@ -6,7 +6,7 @@ Circle mission (chain 1–2–3), refresh 2 s, silence timeout 5 s, 80 s; faults
 import pytest
 
 from cpf_guidance.mission import MissionError, load_mission
-from cpf_guidance.simulate import run_inprocess
+from cpf_guidance.session.inprocess import run_inprocess
 
 BASE = ["coordination.mu_m=0.01", "coordination.refresh_s=2",
         "coordination.silence_timeout_s=5", "session.duration_s=80"]

@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cpf_guidance.geodesy import (
+from cpf_guidance.core.geodesy import (
     WGS84_A_M,
     GeodeticOrigin,
     LocalTangentPlane,

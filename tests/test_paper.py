@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from cpf_guidance.mission import load_mission
-from cpf_guidance.simulate import run_inprocess
+from cpf_guidance.session.inprocess import run_inprocess
 
 PAPER_EVENTS = (19, 16, 20)
 

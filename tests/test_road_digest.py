@@ -17,7 +17,7 @@ import sys
 import pytest
 
 from cpf_guidance.mission import load_mission
-from cpf_guidance.simulate import run_inprocess
+from cpf_guidance.session.inprocess import run_inprocess
 
 CASES = {
     # unicycle on the autopilot road, with every estimation error on
@@ -66,7 +66,7 @@ def _quantize_reference(state, unix_epoch_us=None):
     """telemetry.quantize as it was written before the batching (one f32 per value)."""
     import math
 
-    from cpf_guidance.link.telemetry import (
+    from cpf_guidance.wire.telemetry import (
         _I16, _I32, Attitude, GlobalPositionInt, LocalPositionNed, SystemTime,
         TelemetryFrame, VfrHud, Wind, _trunc_int, _wrap_pi, f32, yaw_sensor_cd,
     )
@@ -115,7 +115,7 @@ def test_batched_quantize_equals_value_by_value():
 
     import numpy as np
 
-    from cpf_guidance.link.telemetry import TelemetryInput, quantize
+    from cpf_guidance.wire.telemetry import TelemetryInput, quantize
 
     rng = np.random.default_rng(7)
     names = [f.name for f in dataclasses.fields(TelemetryInput)][1:]

@@ -16,10 +16,10 @@ import pytest
 
 from cpf_guidance.cli import main
 from cpf_guidance.mission import aircraft_path, load_mission, parse_mission
-from cpf_guidance.runfolder import (
+from cpf_guidance.session.runfolder import (
     RunOutcome, TeamLog, aircraft_formation, along_path_progress, summarize,
 )
-from cpf_guidance.simulate import run_inprocess
+from cpf_guidance.session.inprocess import run_inprocess
 
 RATE_HZ = 10.0
 
@@ -244,7 +244,7 @@ def _reference_rows(m, adds):
     """The rows and timeseries.csv of ``adds`` kept as one dict per row (an independent
     reading of the format: t_s, the truth's keys, the agent's columns, cross_track_m from
     the previous row's γ)."""
-    from cpf_guidance.runfolder import AGENT_COLUMNS, COLUMNS, TRUTH_COLUMNS
+    from cpf_guidance.session.runfolder import AGENT_COLUMNS, COLUMNS, TRUTH_COLUMNS
     rows, extra = {a.id: [] for a in m.aircraft}, []
     for aid, t_s, truth, st in adds:
         row = {"t_s": t_s, **truth}
@@ -269,7 +269,7 @@ def test_the_spooled_log_reads_back_every_row_as_added(tmp_path, monkeypatch):
     appears after rows were spooled, rows with and without a status: the log reads back as
     a plain list of dicts would (row by row, column by column, timeseries.csv byte for byte),
     and a truncated aircraft keeps its first rows."""
-    import cpf_guidance.runfolder as rf
+    import cpf_guidance.session.runfolder as rf
     from dataclasses import fields
 
     from cpf_guidance.core.agent import AgentStatus
@@ -313,8 +313,8 @@ def test_the_spooled_log_reads_back_every_row_as_added(tmp_path, monkeypatch):
 def test_an_interrupted_run_writes_its_run_folder(tmp_path, monkeypatch):
     """Ctrl-C in the frame loop: the run folder holds the frames flown, complete, and a
     summary whose outcome says so."""
-    import cpf_guidance.simulate as simulate
-    from cpf_guidance.runfolder import read_timeseries
+    import cpf_guidance.session.inprocess as simulate
+    from cpf_guidance.session.runfolder import read_timeseries
     m = load_mission("mission_configs/paper_fig3.yaml", ["session.duration_s=5"])
     calls = {"n": 0}
     advance_all = simulate._advance_all
@@ -339,7 +339,7 @@ def test_read_timeseries_by_columns_and_frames(tmp_path, monkeypatch):
     the whole file parsed at once (csv module, float())."""
     import csv as csv_mod
 
-    import cpf_guidance.runfolder as rf
+    import cpf_guidance.session.runfolder as rf
     monkeypatch.setattr(rf, "PARSE_LINES", 7)
     m = mission(LINE, TEAM)
     log, _, _ = line_log(m, 30)

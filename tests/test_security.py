@@ -11,10 +11,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from cpf_guidance.link.codec import signing_timestamp_from_unix_us
+from cpf_guidance.wire.codec import signing_timestamp_from_unix_us
 from cpf_guidance.mission import MissionError, load_mission
-from cpf_guidance.security import KeyFileError, read_key, signing_config, write_key
-from cpf_guidance.sitl.session import secure
+from cpf_guidance.wire.signing import KeyFileError, read_key, signing_config, write_key
+from cpf_guidance.session.sitl import secure
 
 ROOT = Path(__file__).resolve().parents[1]
 FIG3 = ROOT / "mission_configs" / "paper_fig3.yaml"

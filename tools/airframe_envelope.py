@@ -1,7 +1,7 @@
 """Measure an airframe's trimmed level-flight envelope with JsbsimAircraft.
 
 For a grid of true airspeeds, try the trim into straight and level flight at one altitude
-(the same trim every run uses: cpf_guidance.sim.jsbsim_aircraft), print alpha, pitch,
+(the same trim every run uses: cpf_guidance.vehicles.jsbsim), print alpha, pitch,
 throttle and elevator of each trim, then bisect the lowest and highest trimmable airspeed
 to 0.05 m/s. A trim "fails" when JSBSim's trim fails or when it ends beyond the airframe's
 stall alpha (TrimError).
@@ -25,9 +25,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cpf_guidance.sim.airframes import AirframeSpec, load_airframe  # noqa: E402
-from cpf_guidance.geodesy import GeodeticOrigin, StartState  # noqa: E402
-from cpf_guidance.sim.jsbsim_aircraft import JsbsimAircraft, TrimError  # noqa: E402
+from cpf_guidance.vehicles.airframes import AirframeSpec, load_airframe  # noqa: E402
+from cpf_guidance.core.geodesy import GeodeticOrigin, StartState  # noqa: E402
+from cpf_guidance.vehicles.jsbsim import JsbsimAircraft, TrimError  # noqa: E402
 
 
 def try_trim(spec: AirframeSpec, v: float, alt_m: float,

@@ -22,9 +22,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from cpf_guidance.core.types import CoordUpdate, seconds  # noqa: E402
-from cpf_guidance.link import cpfmav  # noqa: E402
-from cpf_guidance.link.arduplane import ArduPlaneEndpoint, Home, PlaneParams  # noqa: E402
-from cpf_guidance.link.codec import (  # noqa: E402
+from cpf_guidance.wire import cpfmav  # noqa: E402
+from cpf_guidance.standin.endpoint import ArduPlaneEndpoint, Home, PlaneParams  # noqa: E402
+from cpf_guidance.wire.codec import (  # noqa: E402
     LinkCodec,
     SigningConfig,
     coord_to_mavlink,
@@ -33,7 +33,7 @@ from cpf_guidance.link.codec import (  # noqa: E402
     set_attitude_target_roll,
     telemetry_to_mavlink,
 )
-from cpf_guidance.link.telemetry import TelemetryInput, quantize  # noqa: E402
+from cpf_guidance.wire.telemetry import TelemetryInput, quantize  # noqa: E402
 
 KEY = bytes(range(32))
 

@@ -32,9 +32,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jsbsim  # noqa: E402
 
-from cpf_guidance.sim.airframes import load_airframe  # noqa: E402
-from cpf_guidance.geodesy import GeodeticOrigin, StartState  # noqa: E402
-from cpf_guidance.sim.jsbsim_aircraft import JsbsimAircraft  # noqa: E402
+from cpf_guidance.vehicles.airframes import load_airframe  # noqa: E402
+from cpf_guidance.core.geodesy import GeodeticOrigin, StartState  # noqa: E402
+from cpf_guidance.vehicles.jsbsim import JsbsimAircraft  # noqa: E402
 
 ORIGIN = GeodeticOrigin(47.0, 8.0, 400.0)
 START_ALT_M = {"cpfuav": 100.0, "c172p": 300.0}

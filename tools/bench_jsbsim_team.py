@@ -5,7 +5,7 @@ For 1, 3 and 10 aircraft (the default mission's formation widened to N parallel 
 apart, chain topology, self-triggered; calm air) it measures, in one run and interleaved
 so that machine noise hits both alike:
 
-- ``simulate``: :func:`cpf_guidance.simulate.run_inprocess` exactly as ``cpf simulate
+- ``simulate``: :func:`cpf_guidance.session.inprocess.run_inprocess` exactly as ``cpf simulate
   --model jsbsim --no-plots`` runs it (autopilot road: stand-in, ArduPlane-like endpoint,
   MAVLink messages, companion core, agents; the run folder written without plots). Its
   real-time factor is the summary's (simulated time / wall time of the run, vehicle
@@ -39,8 +39,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cpf_guidance.mission import Mission, default_mission_path, load_mission  # noqa: E402
-from cpf_guidance.sim.team import make_jsbsim_team  # noqa: E402
-from cpf_guidance.simulate import run_inprocess  # noqa: E402
+from cpf_guidance.vehicles.jsbsim_team import make_jsbsim_team  # noqa: E402
+from cpf_guidance.session.inprocess import run_inprocess  # noqa: E402
 
 
 def team_mission(n: int, seconds: float) -> Mission:
@@ -87,14 +87,14 @@ def run_bare(mission: Mission) -> float:
 
 #: where the time of a profiled run goes, by source file (first match wins)
 GROUPS = (
-    ("JsbsimAircraft state/commands/envelope", ("sim/jsbsim_aircraft.py", "geodesy.py")),
-    ("vehicle (sim/team.py)", ("sim/team.py",)),
-    ("telemetry quantize (link/telemetry.py)", ("link/telemetry.py",)),
-    ("ArduPlane endpoint (link/arduplane.py)", ("link/arduplane.py",)),
-    ("codec (link/codec.py)", ("link/codec.py",)),
-    ("pymavlink generated (link/cpfmav.py)", ("link/cpfmav.py",)),
-    ("companion core (link/companion_core.py)", ("link/companion_core.py",)),
-    ("stand-in (sim/standin.py)", ("sim/standin.py",)),
+    ("JsbsimAircraft state/commands/envelope", ("vehicles/jsbsim.py", "geodesy.py")),
+    ("vehicle (vehicles/jsbsim_team.py)", ("vehicles/jsbsim_team.py",)),
+    ("telemetry quantize (wire/telemetry.py)", ("wire/telemetry.py",)),
+    ("ArduPlane endpoint (standin/endpoint.py)", ("standin/endpoint.py",)),
+    ("codec (wire/codec.py)", ("wire/codec.py",)),
+    ("pymavlink generated (wire/cpfmav.py)", ("wire/cpfmav.py",)),
+    ("companion core (companion/core.py)", ("companion/core.py",)),
+    ("stand-in (standin/aircraft.py)", ("standin/aircraft.py",)),
     ("estimation noise (estimation.py)", ("estimation.py",)),
     ("agent, coordination, paths (core/)", ("/core/",)),
     ("run log (runfolder.py)", ("runfolder.py",)),
@@ -137,17 +137,18 @@ def stages(mission: Mission) -> None:
     The loop is a copy of ``simulate._autopilot_frames`` with a timer around each call;
     keep it in step with that function.
     """
-    from cpf_guidance.bus import InMemoryBus, LinkFaults
+    from cpf_guidance.mission.faults import LinkFaults
+    from cpf_guidance.session.bus import InMemoryBus
     from cpf_guidance.core.agent import Agent
     from cpf_guidance.core.types import seconds
-    from cpf_guidance.link.codec import LinkCodec
-    from cpf_guidance.link.companion_core import (
+    from cpf_guidance.wire.codec import LinkCodec
+    from cpf_guidance.companion.core import (
         ONBOARD_COMPONENT_ID, CompanionConfig, CompanionCore,
     )
     from cpf_guidance.mission import build_agent_params
-    from cpf_guidance.runfolder import TeamLog
+    from cpf_guidance.session.runfolder import TeamLog
     from cpf_guidance.seeding import rng
-    from cpf_guidance.sim.standin import build_standin
+    from cpf_guidance.standin.aircraft import build_standin
 
     pc = time.perf_counter
     vehicles = make_jsbsim_team(mission)

@@ -62,8 +62,8 @@ from cpf_guidance.mission import (
     parse_mission,
     read_mission_data,
 )
-from cpf_guidance.simulate import run_inprocess
-from cpf_guidance.sitl.session import SessionOptions, run_session
+from cpf_guidance.session.inprocess import run_inprocess
+from cpf_guidance.session.sitl import SessionOptions, run_session
 
 
 def team_of(data: dict, n: int) -> dict:

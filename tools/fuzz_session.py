@@ -56,11 +56,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from cpf_guidance.core.types import CoordUpdate  # noqa: E402
-from cpf_guidance.link import cpfmav  # noqa: E402
-from cpf_guidance.link.codec import (  # noqa: E402
+from cpf_guidance.wire import cpfmav  # noqa: E402
+from cpf_guidance.wire.codec import (  # noqa: E402
     LinkCodec, SigningConfig, frame_size, set_attitude_target_roll, set_mode,
 )
-from cpf_guidance.link.lockstep import lockstep_ack  # noqa: E402
+from cpf_guidance.wire.lockstep import lockstep_ack  # noqa: E402
 from cpf_guidance.mission import load_mission, mission_graph  # noqa: E402
 
 KINDS = ("random", "oversized", "truncated", "bad_crc", "forged_header", "wrong_dialect",

@@ -20,10 +20,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cpf_guidance.sim.airframes import load_airframe  # noqa: E402
-from cpf_guidance.geodesy import GeodeticOrigin, StartState  # noqa: E402
-from cpf_guidance.sim.jsbsim_aircraft import JsbsimAircraft  # noqa: E402
-from cpf_guidance.sim.loop_checks import (  # noqa: E402
+from cpf_guidance.vehicles.airframes import load_airframe  # noqa: E402
+from cpf_guidance.core.geodesy import GeodeticOrigin, StartState  # noqa: E402
+from cpf_guidance.vehicles.jsbsim import JsbsimAircraft  # noqa: E402
+from cpf_guidance.vehicles.loop_checks import (  # noqa: E402
     airspeed_step,
     bank_step,
     turbulence_run,

@@ -38,7 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from cpf_guidance.mission import load_mission  # noqa: E402
-from cpf_guidance.simulate import run_inprocess  # noqa: E402
+from cpf_guidance.session.inprocess import run_inprocess  # noqa: E402
 
 MISSIONS = ("default", "default_turbulence", "circle_jsbsim", "circle_jsbsim_turbulence",
             "lawnmower_jsbsim", "lawnmower_jsbsim_turbulence")

@@ -3,7 +3,7 @@
 
 mavlogdump takes ``--dialect NAME`` and imports ``pymavlink.dialects.v20.NAME``; when that
 module does not exist, pymavlink generates it *into its own package*. This wrapper instead
-registers the committed codec ``cpf_guidance.link.cpfmav`` under that name for this process
+registers the committed codec ``cpf_guidance.wire.cpfmav`` under that name for this process
 only, then runs mavlogdump unchanged with ``--dialect cpfmav``. Every other option is
 mavlogdump's own::
 
@@ -23,10 +23,10 @@ def main(argv: list[str] | None = None) -> None:
     args = list(sys.argv[1:] if argv is None else argv)
     os.environ.setdefault("MAVLINK20", "1")
     try:
-        from cpf_guidance.link import cpfmav
+        from cpf_guidance.wire import cpfmav
     except ImportError:  # run from a checkout without installing
         sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-        from cpf_guidance.link import cpfmav
+        from cpf_guidance.wire import cpfmav
     import pymavlink.dialects.v20 as v20
 
     sys.modules["pymavlink.dialects.v20.cpfmav"] = cpfmav

@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from cpf_guidance.mission import load_mission  # noqa: E402
-from cpf_guidance.simulate import run_inprocess  # noqa: E402
+from cpf_guidance.session.inprocess import run_inprocess  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -42,8 +42,8 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from cpf_guidance.mission import default_mission_path, load_mission  # noqa: E402
-from cpf_guidance.runfolder import read_timeseries  # noqa: E402
-from cpf_guidance.sitl.session import SessionOptions, run_session  # noqa: E402
+from cpf_guidance.session.runfolder import read_timeseries  # noqa: E402
+from cpf_guidance.session.sitl import SessionOptions, run_session  # noqa: E402
 
 LOSSES = (0.0, 0.1, 0.3, 0.5)
 DELAYS = (0.0, 0.1, 0.5)

@@ -11,7 +11,7 @@
 
   Every gain and limit is a property, so one file serves a 5 kg UAV and a C172; the values
   come from aircraft/<airframe>/airframe.yaml and are written from Python after loading
-  (cpf_guidance.sim.jsbsim_aircraft). The defaults below are placeholders that fly no
+  (cpf_guidance.vehicles.jsbsim). The defaults below are placeholders that fly no
   aircraft well.
 
   Units: SI and radians everywhere in ap/ (JSBSim's own properties are converted here).

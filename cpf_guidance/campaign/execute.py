@@ -112,7 +112,7 @@ def _task_payload(run: RunSpec, plan: CampaignPlan) -> dict[str, Any]:
 def _bands_csv(log: Any) -> bytes:
     """The aircraft's spread (truth), the θ spread and the worst |cross-track| against time,
     at most BANDS_POINTS rows."""
-    from cpf_guidance.runfolder import aircraft_formation
+    from cpf_guidance.session.runfolder import aircraft_formation
 
     header = "t_s,aircraft_spread_m,theta_spread_m,cross_track_abs_max_m"
     ids = [a.id for a in log.mission.aircraft]
@@ -140,7 +140,7 @@ def execute_run(task: dict[str, Any]) -> dict[str, Any]:
     (type, message, traceback) with whatever the run wrote.
     """
     from cpf_guidance.mission import parse_mission
-    from cpf_guidance.simulate import run_inprocess
+    from cpf_guidance.session.inprocess import run_inprocess
 
     t0 = time.perf_counter()
     result: dict[str, Any] = {"key": task["key"], "summary": None, "error": None, "files": {},

@@ -5,10 +5,10 @@ which run summaries, ``cpf companion`` status lines and the SITL's totals count 
 ``RejectReason.BAD_CRC == "bad_crc"`` and a counter keyed by the enum reads as one keyed by
 the strings. Who refuses what:
 
-- the codec (:class:`cpf_guidance.link.codec.LinkCodec`): bytes and frames;
+- the codec (:class:`cpf_guidance.wire.codec.LinkCodec`): bytes and frames;
 - the coordination guard (:class:`cpf_guidance.core.guard.MessageGuard`): what a decoded
   coordination message says;
-- the neighbour link (:class:`cpf_guidance.link.neighbours.NeighbourLink`): its own
+- the neighbour link (:class:`cpf_guidance.companion.neighbours.NeighbourLink`): its own
   numbering and addressing;
 - the autopilot link and the stand-in's companion link: who may speak on them.
 """

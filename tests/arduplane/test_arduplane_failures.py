@@ -13,7 +13,7 @@ from arduplane_helpers import BINARY, ROOT, mission_file, needs_arduplane, wait_
 from sitl_helpers import sigkill_when_ready
 
 from cpf_guidance.mission import load_mission
-from cpf_guidance.sitl.arduplane import ArduPlaneOptions, run_arduplane_session
+from cpf_guidance.session.arduplane import ArduPlaneOptions, run_arduplane_session
 
 pytestmark = needs_arduplane
 

@@ -10,9 +10,9 @@ import pytest
 from arduplane_helpers import DEFAULT, mission_file
 
 from cpf_guidance.cli import EXIT_BAD_INPUT, main
-from cpf_guidance.geodesy import tangent_plane
+from cpf_guidance.core.geodesy import tangent_plane
 from cpf_guidance.mission import airframe_limits, load_mission
-from cpf_guidance.sitl.arduplane import home_of, parameter_text
+from cpf_guidance.session.arduplane import home_of, parameter_text
 
 
 def _fake_binary(tmp_path, mode: int):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from cpf_guidance.bus import InMemoryBus
+from cpf_guidance.session.bus import InMemoryBus
 from cpf_guidance.core.coordination import CoordinationParams, Coordinator, Mode
 from cpf_guidance.core.graph import Graph, GraphError, chain, complete, ring
 from cpf_guidance.core.trigger import lower_bound, rule_margin

@@ -77,7 +77,7 @@ def test_filter_orders_and_drops():
 def test_mission_limits_admit_every_genuine_message_of_a_run():
     """On the paper's run (unit gain, no saturation) no genuine message is refused."""
     from cpf_guidance.mission import load_mission
-    from cpf_guidance.simulate import run_inprocess
+    from cpf_guidance.session.inprocess import run_inprocess
     s, _ = run_inprocess(load_mission("mission_configs/paper_fig3.yaml"), plots=False)
     assert s["totals"]["messages_rejected"] == 0
     lim = limits_for((1, 2, 3), 5.0, math.inf, 1.0, 4.0)
@@ -171,7 +171,7 @@ def test_a_flight_far_past_the_planned_duration_keeps_coordinating():
     it at 11.4 km from the 180 s plan and refused every message from about 9 minutes on);
     every message is accepted, events keep flowing to the end, the formation holds."""
     from cpf_guidance.mission import load_mission
-    from cpf_guidance.simulate import run_inprocess
+    from cpf_guidance.session.inprocess import run_inprocess
     m = load_mission("mission_configs/default.yaml")
     m = m.with_overrides(session={**m.session.model_dump(), "duration_s": 700.0})
     s, log = run_inprocess(m, model="unicycle", plots=False)

@@ -4,8 +4,8 @@ import json
 
 from cpf_guidance.core.guard import RejectReason as GuardReason
 from cpf_guidance.core.rejects import RejectReason
-from cpf_guidance.link.codec import LinkCounters
-from cpf_guidance.link.codec import RejectReason as CodecReason
+from cpf_guidance.wire.codec import LinkCounters
+from cpf_guidance.wire.codec import RejectReason as CodecReason
 
 
 def test_one_enum_whose_values_are_the_strings_summaries_count():

@@ -1,6 +1,6 @@
 """A fake vehicle for the link tests: a unicycle with a first-order roll lag, no JSBSim.
 
-It flies a :class:`~cpf_guidance.link.arduplane.VehicleDemand` crudely (roll through a lag,
+It flies a :class:`~cpf_guidance.standin.endpoint.VehicleDemand` crudely (roll through a lag,
 airspeed and altitude held exactly) and reports :class:`TelemetryInput` about a fixed home.
 """
 
@@ -9,9 +9,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from cpf_guidance.link.arduplane import VehicleDemand
-from cpf_guidance.geodesy import tangent_plane
-from cpf_guidance.link.telemetry import TelemetryInput
+from cpf_guidance.standin.endpoint import VehicleDemand
+from cpf_guidance.core.geodesy import tangent_plane
+from cpf_guidance.wire.telemetry import TelemetryInput
 
 G = 9.80665
 HOME = (47.397742, 8.545594, 488.0)  # lat, lon, alt AMSL

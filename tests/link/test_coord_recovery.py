@@ -1,5 +1,5 @@
-"""Numbered coordination links and their recovery (link/neighbours.py, link/lockstep.py
-"Recovery"), and the test hook that loses chosen datagrams (link/drops.py).
+"""Numbered coordination links and their recovery (companion/neighbours.py, wire/lockstep.py
+"Recovery"), and the test hook that loses chosen datagrams (wire/drops.py).
 
 Over real UDP sockets on loopback, where a datagram is in the receiver's queue when
 ``sendto`` returns: what a receiver gets, in which order, with which fault draws, is
@@ -11,9 +11,9 @@ from __future__ import annotations
 import pytest
 
 from cpf_guidance.core.types import CoordUpdate, Outbound
-from cpf_guidance.link.drops import Datagram, DropPlan, drop_plan_from_env, parse_drop_plan
-from cpf_guidance.link.lockstep import Backoff
-from cpf_guidance.link.neighbours import NeighbourLink
+from cpf_guidance.wire.drops import Datagram, DropPlan, drop_plan_from_env, parse_drop_plan
+from cpf_guidance.wire.lockstep import Backoff
+from cpf_guidance.companion.neighbours import NeighbourLink
 from cpf_guidance.mission import load_mission
 
 
@@ -52,7 +52,7 @@ def test_fault_draws_follow_the_senders_order_whatever_arrives_first():
     same messages with and without a lost (then recovered) datagram."""
     m = load_mission("mission_configs/paper_fig3.yaml",
                      ["network={loss: 0.3, duplicate: 0.3, delay_s: 0.0}"])
-    from cpf_guidance.faults import network_faults
+    from cpf_guidance.mission.faults import network_faults
 
     got = []
     for plan in (None, parse_drop_plan("coord:1:1,coord:1:5,coord:1:6")):
@@ -91,8 +91,8 @@ def test_real_time_hands_over_as_it_comes_and_counts_the_gaps():
 def test_requests_from_strangers_or_beyond_what_was_sent_are_not_answered():
     import socket
 
-    from cpf_guidance.link.codec import LinkCodec
-    from cpf_guidance.link.lockstep import coord_resend
+    from cpf_guidance.wire.codec import LinkCodec
+    from cpf_guidance.wire.lockstep import coord_resend
 
     tx, rx = pair()
     tx.send(0, updates(2))

@@ -9,13 +9,13 @@ import time
 
 import pytest
 
-from cpf_guidance.link import cpfmav
-from cpf_guidance.link.codec import LinkCodec, RejectReason, set_mode
-from cpf_guidance.link.endpoints import (
+from cpf_guidance.wire import cpfmav
+from cpf_guidance.wire.codec import LinkCodec, RejectReason, set_mode
+from cpf_guidance.wire.endpoints import (
     EndpointState, SerialStream, SerialUrl, TcpStream, is_stream, open_endpoint,
     parse_endpoint,
 )
-from cpf_guidance.link.udp import DatagramSocket, LinkUrl, Scheme
+from cpf_guidance.wire.udp import DatagramSocket, LinkUrl, Scheme
 
 
 def test_parse_endpoint():
@@ -167,9 +167,9 @@ def test_others_traffic_is_not_for_us_and_not_a_reject():
     component 0 and the autopilot's ack to that GCS reach the companion's link (ArduPilot
     routes them to every link); they are counted in not_for_us, never as rejects, and only
     the autopilot's own traffic reaches the guidance."""
-    from cpf_guidance.companion import AutopilotLink
+    from cpf_guidance.companion.process import AutopilotLink
 
-    from cpf_guidance.link.udp import find_free_udp_ports
+    from cpf_guidance.wire.udp import find_free_udp_ports
 
     (port,) = find_free_udp_ports(1)
     link = AutopilotLink(f"udpin://127.0.0.1:{port}", 1, 191, 1, 1)

@@ -15,12 +15,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cpf_guidance.core.agent import Agent
-from cpf_guidance.link import cpfmav
-from cpf_guidance.link.codec import LinkCodec, RejectReason, coord_from_mavlink, is_coordination
-from cpf_guidance.link.companion_core import CompanionConfig, CompanionCore
+from cpf_guidance.wire import cpfmav
+from cpf_guidance.wire.codec import LinkCodec, RejectReason, coord_from_mavlink, is_coordination
+from cpf_guidance.companion.core import CompanionConfig, CompanionCore
 from cpf_guidance.mission import build_agent_params, load_mission
-from cpf_guidance.simulate import make_unicycle_team
-from cpf_guidance.sim.standin import build_standin
+from cpf_guidance.session.inprocess import make_unicycle_team
+from cpf_guidance.standin.aircraft import build_standin
 
 MISSION = load_mission("mission_configs/paper_fig3.yaml")
 IDS = sorted(cpfmav.mavlink_map)

@@ -7,8 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from link_fakes import HOME, FakePlane
 
-from cpf_guidance.link import cpfmav
-from cpf_guidance.link.arduplane import (
+from cpf_guidance.wire import cpfmav
+from cpf_guidance.standin.endpoint import (
     ArduPlaneEndpoint,
     DemandSource,
     Home,
@@ -19,7 +19,7 @@ from cpf_guidance.link.arduplane import (
     base_mode,
     loiter_roll_rad,
 )
-from cpf_guidance.link.codec import (
+from cpf_guidance.wire.codec import (
     LinkCodec,
     guided_change_altitude,
     guided_change_speed,
@@ -27,7 +27,7 @@ from cpf_guidance.link.codec import (
     set_message_interval,
     set_mode,
 )
-from cpf_guidance.geodesy import tangent_plane
+from cpf_guidance.core.geodesy import tangent_plane
 
 SYS, COMP = 1, 1
 COMPANION = 191

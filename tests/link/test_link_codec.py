@@ -16,8 +16,8 @@ from cpf_guidance.core.types import (
     micros,
     seconds,
 )
-from cpf_guidance.link import cpfmav
-from cpf_guidance.link.codec import (
+from cpf_guidance.wire import cpfmav
+from cpf_guidance.wire.codec import (
     LinkCodec,
     RejectReason,
     SigningConfig,
@@ -29,8 +29,8 @@ from cpf_guidance.link.codec import (
     telemetry_to_mavlink,
     ROLL_ONLY_TYPE_MASK,
 )
-from cpf_guidance.link.arduplane import roll_from_quaternion_rad
-from cpf_guidance.link.telemetry import TelemetryInput, quantize
+from cpf_guidance.standin.endpoint import roll_from_quaternion_rad
+from cpf_guidance.wire.telemetry import TelemetryInput, quantize
 
 KEY = bytes(range(32))
 T0 = signing_timestamp_from_unix_us(1_700_000_000_000_000)

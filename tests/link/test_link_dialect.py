@@ -9,8 +9,8 @@ import pymavlink
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-XML = ROOT / "cpf_guidance" / "link" / "dialect" / "cpf.xml"
-CODEC = ROOT / "cpf_guidance" / "link" / "cpfmav.py"
+XML = ROOT / "cpf_guidance" / "wire" / "dialect" / "cpf.xml"
+CODEC = ROOT / "cpf_guidance" / "wire" / "cpfmav.py"
 
 
 def _gen_tool():
@@ -38,7 +38,7 @@ def test_committed_codec_is_what_the_generator_writes():
 
 
 def test_dialect_defines_cpf_messages_with_doubles():
-    from cpf_guidance.link import cpfmav
+    from cpf_guidance.wire import cpfmav
 
     ev = cpfmav.MAVLink_cpf_event_message
     assert (ev.id, cpfmav.MAVLink_cpf_query_message.id, cpfmav.MAVLink_cpf_reply_message.id) == (
@@ -67,8 +67,8 @@ def test_dialect_defines_cpf_messages_with_doubles():
 def test_link_layer_leaves_pymavlink_global_state_alone():
     code = (
         "import sys\n"
-        "import cpf_guidance.link.codec, cpf_guidance.link.arduplane, cpf_guidance.link.udp\n"
-        "import cpf_guidance.link.telemetry\n"
+        "import cpf_guidance.wire.codec, cpf_guidance.standin.endpoint, cpf_guidance.wire.udp\n"
+        "import cpf_guidance.wire.telemetry\n"
         "assert 'pymavlink.mavutil' not in sys.modules, 'mavutil imported'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
@@ -79,16 +79,16 @@ def test_link_layer_leaves_pymavlink_global_state_alone():
 def test_telemetry_is_free_of_pymavlink():
     code = (
         "import sys\n"
-        "import cpf_guidance.link.telemetry\n"
+        "import cpf_guidance.wire.telemetry\n"
         "assert not any(m.startswith('pymavlink') for m in sys.modules), 'imports pymavlink'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
 
 
 def test_lockstep_ack_round_trips():
-    from cpf_guidance.link import cpfmav
-    from cpf_guidance.link.codec import LinkCodec
-    from cpf_guidance.link.lockstep import START, is_lockstep_ack, lockstep_ack
+    from cpf_guidance.wire import cpfmav
+    from cpf_guidance.wire.codec import LinkCodec
+    from cpf_guidance.wire.lockstep import START, is_lockstep_ack, lockstep_ack
 
     ack = cpfmav.MAVLink_cpf_lockstep_ack_message
     assert ack.id == 24010
@@ -107,7 +107,7 @@ def test_codec_is_marked_generated_and_ignores_the_mav_ignore_crc_environment():
     lines = CODEC.read_text().split("\n", 3)
     assert "@generated" in lines[1]
     probe = (
-        "from cpf_guidance.link import cpfmav\n"
+        "from cpf_guidance.wire import cpfmav\n"
         "mav = cpfmav.MAVLink(None, srcSystem=1, srcComponent=1)\n"
         "frame = bytearray(cpfmav.MAVLink_heartbeat_message(1, 3, 0, 0, 0, 3).pack(mav))\n"
         "frame[-1] ^= 0xFF\n"

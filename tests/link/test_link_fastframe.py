@@ -7,8 +7,8 @@ import struct
 
 import pytest
 
-from cpf_guidance.link import cpfmav, fastframe
-from cpf_guidance.link.codec import LinkCodec
+from cpf_guidance.wire import cpfmav, fastframe
+from cpf_guidance.wire.codec import LinkCodec
 
 pytestmark = pytest.mark.skipif(not fastframe.AVAILABLE, reason="pymavlink without fastcrc")
 

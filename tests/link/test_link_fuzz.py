@@ -4,8 +4,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cpf_guidance.core.types import CoordUpdate, seconds
-from cpf_guidance.link import cpfmav
-from cpf_guidance.link.codec import LinkCodec, RejectReason, SigningConfig
+from cpf_guidance.wire import cpfmav
+from cpf_guidance.wire.codec import LinkCodec, RejectReason, SigningConfig
 
 KEY = bytes(range(1, 33))
 SETTINGS = settings(max_examples=300, deadline=None)

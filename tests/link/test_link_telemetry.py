@@ -7,9 +7,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cpf_guidance.core.types import seconds
-from cpf_guidance.geodesy import tangent_plane
-from cpf_guidance.link.codec import LinkCodec, telemetry_from_mavlink, telemetry_to_mavlink
-from cpf_guidance.link.telemetry import (
+from cpf_guidance.core.geodesy import tangent_plane
+from cpf_guidance.wire.codec import LinkCodec, telemetry_from_mavlink, telemetry_to_mavlink
+from cpf_guidance.wire.telemetry import (
     TelemetryInput,
     estimate_from_telemetry,
     f32,
@@ -109,14 +109,14 @@ def test_time_fields():
 
 # -- geodesy --------------------------------------------------------------------------------
 def test_geodesy_scale_and_inverse():
-    # the mission frame is the tangent plane of cpf_guidance.geodesy: near the origin a degree
+    # the mission frame is the tangent plane of cpf_guidance.core.geodesy: near the origin a degree
     # scales as the WGS84 radii of curvature (0.01° of latitude at the equator: 1105.743 m,
     # 0.01° of longitude at 60°: 558.0 m), far out it is the plane's projection
     n, _, _ = tangent_plane(0.0, 0.0).geodetic_to_local(0.01, 0.0, 0.0)
     assert n == pytest.approx(1105.743, abs=0.01)
     _, e, _ = tangent_plane(60.0, 0.0).geodetic_to_local(60.0, 0.01, 0.0)
     assert e == pytest.approx(558.0, abs=0.1)
-    from cpf_guidance.geodesy import GeodeticOrigin, LocalTangentPlane
+    from cpf_guidance.core.geodesy import GeodeticOrigin, LocalTangentPlane
     plane = LocalTangentPlane(GeodeticOrigin(47.0, 8.0, 400.0))
     assert tangent_plane(47.0, 8.0, 400.0).geodetic_to_local(47.1, 8.2, 400.0) == \
         plane.geodetic_to_local(47.1, 8.2, 400.0)  # the cached plane is the same plane

@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 
 from cpf_guidance.core.types import CoordUpdate, seconds
-from cpf_guidance.link import cpfmav
-from cpf_guidance.link.codec import LinkCodec
-from cpf_guidance.link.udp import (
+from cpf_guidance.wire import cpfmav
+from cpf_guidance.wire.codec import LinkCodec
+from cpf_guidance.wire.udp import (
     DatagramSocket,
     LinkUrl,
     Scheme,

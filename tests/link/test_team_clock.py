@@ -1,4 +1,4 @@
-"""The companion's time base (link/team_clock.py) and how the companion core runs on it.
+"""The companion's time base (companion/clock.py) and how the companion core runs on it.
 
 The unix clock: unix_at_boot = SYSTEM_TIME.time_unix_usec − time_boot_ms·1000 is learnt
 from the autopilot (0 = no GPS time: ignored, and no guidance until a value comes), the
@@ -12,15 +12,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cpf_guidance.core.agent import Agent
-from cpf_guidance.link import cpfmav
-from cpf_guidance.link.codec import LinkCodec
-from cpf_guidance.link.companion_core import (
+from cpf_guidance.wire import cpfmav
+from cpf_guidance.wire.codec import LinkCodec
+from cpf_guidance.companion.core import (
     ONBOARD_COMPONENT_ID, CompanionConfig, CompanionCore, EngageState,
 )
-from cpf_guidance.link.team_clock import TEAM_EPOCH_UNIX_US, ClockMode, TeamClock
+from cpf_guidance.companion.clock import TEAM_EPOCH_UNIX_US, ClockMode, TeamClock
 from cpf_guidance.mission import build_agent_params, load_mission
-from cpf_guidance.simulate import make_unicycle_team
-from cpf_guidance.sim.standin import build_standin
+from cpf_guidance.session.inprocess import make_unicycle_team
+from cpf_guidance.standin.aircraft import build_standin
 
 FIG3 = "mission_configs/paper_fig3.yaml"
 E = TEAM_EPOCH_UNIX_US

@@ -11,9 +11,9 @@ from collections.abc import Callable
 
 import pytest
 
-from cpf_guidance.sim.airframes import load_airframe
-from cpf_guidance.geodesy import GeodeticOrigin, StartState
-from cpf_guidance.sim.jsbsim_aircraft import JsbsimAircraft
+from cpf_guidance.vehicles.airframes import load_airframe
+from cpf_guidance.core.geodesy import GeodeticOrigin, StartState
+from cpf_guidance.vehicles.jsbsim import JsbsimAircraft
 
 LONG_TESTS = os.environ.get("CPF_LONG_TESTS", "") == "1"
 

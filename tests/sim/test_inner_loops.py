@@ -22,7 +22,7 @@ import math
 
 import pytest
 
-from cpf_guidance.sim.loop_checks import airspeed_step, bank_step, turbulence_run
+from cpf_guidance.vehicles.loop_checks import airspeed_step, bank_step, turbulence_run
 
 BOUNDS = {
     "cpfuav": {"t63_s": 1.0, "overshoot": 0.15, "alt_dev_m": 2.0, "settle_s": 8.0},

@@ -12,9 +12,9 @@ import jsbsim
 import pytest
 
 from cpf_guidance.resources import aircraft_root
-from cpf_guidance.sim.airframes import load_airframe
-from cpf_guidance.geodesy import LocalTangentPlane, StartState
-from cpf_guidance.sim.jsbsim_aircraft import (
+from cpf_guidance.vehicles.airframes import load_airframe
+from cpf_guidance.core.geodesy import LocalTangentPlane, StartState
+from cpf_guidance.vehicles.jsbsim import (
     FlightOutcome,
     JsbsimAircraft,
     TrimError,

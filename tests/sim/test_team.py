@@ -16,8 +16,8 @@ import pytest
 from cpf_guidance.cli import main
 from cpf_guidance.core.types import AutopilotCommand
 from cpf_guidance.mission import load_mission
-from cpf_guidance.sim.team import make_jsbsim_team, make_jsbsim_vehicle
-from cpf_guidance.simulate import run_inprocess
+from cpf_guidance.vehicles.jsbsim_team import make_jsbsim_team, make_jsbsim_vehicle
+from cpf_guidance.session.inprocess import run_inprocess
 
 DEFAULT = "mission_configs/default.yaml"
 TURBULENCE = "mission_configs/default_turbulence.yaml"
@@ -176,8 +176,8 @@ def test_vehicle_clock_and_gusts():
 
 def test_truth_input_is_in_the_mission_frame():
     """The stand-in's input: lat/lon from JSBSim, north/east/down in the mission frame of
-    cpf_guidance.geodesy, heights above the origin, the wind estimate a low-pass."""
-    from cpf_guidance.geodesy import tangent_plane
+    cpf_guidance.core.geodesy, heights above the origin, the wind estimate a low-pass."""
+    from cpf_guidance.core.geodesy import tangent_plane
 
     m = load_mission(DEFAULT)
     team = make_jsbsim_team(m)
@@ -216,7 +216,7 @@ def test_a_full_size_c172p_team_flies_with_the_same_inner_loops():
     system; no crash, the formation closes from 300 m to under 30 m of θ spread, and the
     airspeed commands stay inside the c172p's 33-58 m/s."""
     from cpf_guidance.mission import load_mission
-    from cpf_guidance.simulate import run_inprocess
+    from cpf_guidance.session.inprocess import run_inprocess
     import numpy as np
     m = load_mission("mission_configs/c172p_team.yaml", ["session.duration_s=60"])
     s, log = run_inprocess(m, plots=False)

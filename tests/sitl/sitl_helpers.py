@@ -9,7 +9,7 @@ import subprocess
 import time
 from pathlib import Path
 
-from cpf_guidance.link.codec import LinkCodec, frame_size
+from cpf_guidance.wire.codec import LinkCodec, frame_size
 
 ROOT = Path(__file__).resolve().parents[2]
 FIG3 = str(ROOT / "mission_configs" / "paper_fig3.yaml")

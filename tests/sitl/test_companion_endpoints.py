@@ -18,11 +18,11 @@ import tty
 import pytest
 from sitl_helpers import ROOT
 
-from cpf_guidance.link import cpfmav
-from cpf_guidance.link.codec import LinkCodec
+from cpf_guidance.wire import cpfmav
+from cpf_guidance.wire.codec import LinkCodec
 from cpf_guidance.mission import load_mission
-from cpf_guidance.sim.standin import build_standin
-from cpf_guidance.simulate import make_unicycle_team
+from cpf_guidance.standin.aircraft import build_standin
+from cpf_guidance.session.inprocess import make_unicycle_team
 
 FIG2 = str(ROOT / "mission_configs" / "paper_fig2.yaml")
 FRAMES = 240  # 12 s at 20 Hz

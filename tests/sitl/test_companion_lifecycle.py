@@ -17,7 +17,7 @@ import pytest
 import yaml
 from sitl_helpers import FIG3, ROOT
 
-from cpf_guidance.link.udp import find_free_udp_ports
+from cpf_guidance.wire.udp import find_free_udp_ports
 
 FIG2 = str(ROOT / "mission_configs" / "paper_fig2.yaml")
 CPF = [sys.executable, "-m", "cpf_guidance"]

@@ -1,6 +1,6 @@
 """Every early end of a lockstep session still writes summary.json with its outcome and
 reason: the vehicle's lockstep timeout before the first frame and after one frame (a
-companion link that dies for good, made by the test hook of link/drops.py), the session's
+companion link that dies for good, made by the test hook of wire/drops.py), the session's
 own wall-time limit, and a companion process that dies."""
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ import sys
 import pytest
 from sitl_helpers import FIG3, ROOT, sigkill_when_ready
 
-from cpf_guidance.link.drops import ENV
+from cpf_guidance.wire.drops import ENV
 from cpf_guidance.mission import load_mission
-from cpf_guidance.sitl.session import SessionOptions, run_session
+from cpf_guidance.session.sitl import SessionOptions, run_session
 
 SHORT = ["coordination.mu_m=0.01", "session.duration_s=2"]
 

@@ -19,7 +19,7 @@ import sys
 from sitl_helpers import FIG3, ROOT
 
 from cpf_guidance.mission import load_mission
-from cpf_guidance.simulate import run_inprocess
+from cpf_guidance.session.inprocess import run_inprocess
 
 SETS = ["coordination.mu_m=0.01", "session.duration_s=30", "guidance.rate_hz=50"]
 

@@ -1,7 +1,7 @@
-"""No lost datagram stops or changes a lockstep session (link/lockstep.py, "Recovery").
+"""No lost datagram stops or changes a lockstep session (wire/lockstep.py, "Recovery").
 
 Loopback loses datagrams only to full receive buffers, so the losses are made: the test
-hook of link/drops.py (``CPF_TEST_DROP_DATAGRAMS``, passed on by the session to its
+hook of wire/drops.py (``CPF_TEST_DROP_DATAGRAMS``, passed on by the session to its
 children) loses chosen datagrams on their way out: a frame's telemetry and then its first
 retransmission, a tick, a START, an ack, and a seeded share of every coordination
 datagram (retransmissions included). The session must fly bit for bit as the in-process
@@ -20,10 +20,10 @@ import sys
 import pytest
 from sitl_helpers import FIG3, ROOT
 
-from cpf_guidance.link.drops import ENV
+from cpf_guidance.wire.drops import ENV
 from cpf_guidance.mission import load_mission
-from cpf_guidance.simulate import run_inprocess
-from cpf_guidance.sitl.session import SessionOptions, run_session
+from cpf_guidance.session.inprocess import run_inprocess
+from cpf_guidance.session.sitl import SessionOptions, run_session
 
 FAULTS = [
     "coordination.mu_m=0.01", "coordination.refresh_s=0.5",

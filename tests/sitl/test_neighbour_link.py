@@ -6,8 +6,8 @@ import socket
 import time
 
 from cpf_guidance.core.types import CoordUpdate, Outbound, StateQuery
-from cpf_guidance.link.codec import LinkCodec
-from cpf_guidance.link.neighbours import NeighbourLink
+from cpf_guidance.wire.codec import LinkCodec
+from cpf_guidance.companion.neighbours import NeighbourLink
 
 
 def _settle():

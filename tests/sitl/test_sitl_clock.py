@@ -9,7 +9,7 @@ can be compared bit for bit with the shared-clock reference).
 
 What the autopilot clock does with such a team (measured, asserted below):
 
-- In the lockstep SITL the hold-back rule (link/lockstep.py) keeps a message stamped on a
+- In the lockstep SITL the hold-back rule (wire/lockstep.py) keeps a message stamped on a
   clock that is ahead until the receiver's own clock reaches its stamp: aircraft 1 uses 2's
   messages 4.5 s late and 3 uses 1's 1.75 s late, while 1's messages to 2 and 3's to 1 look
   1.75-4.5 s old. Each receiver extrapolates θ_j over the wrong interval, and the
@@ -44,8 +44,8 @@ import pytest
 from sitl_helpers import FIG3, ROOT
 
 from cpf_guidance.mission import load_mission
-from cpf_guidance.simulate import run_inprocess
-from cpf_guidance.sitl.session import SessionOptions, run_session
+from cpf_guidance.session.inprocess import run_inprocess
+from cpf_guidance.session.sitl import SessionOptions, run_session
 
 BASE = ["coordination.mu_m=0.01", "session.duration_s=15"]
 BOOTS_S = {1: 2.0, 2: 6.5, 3: 0.25}
@@ -64,7 +64,7 @@ def spread(log, t_from: float) -> np.ndarray:
 
 def timeseries_spread(run, t_from: float) -> np.ndarray:
     """The same, from a run folder's timeseries.csv."""
-    from cpf_guidance.runfolder import read_timeseries
+    from cpf_guidance.session.runfolder import read_timeseries
     ts = read_timeseries(run)
     t = ts[1]["t_s"]
     th = np.array([ts[a]["theta_m"] for a in (1, 2, 3)])
@@ -175,9 +175,9 @@ def test_unix_clock_without_gps_time_never_flies():
 
 
 def test_companion_clock_option_overrides_the_mission(tmp_path):
-    from cpf_guidance.companion import CompanionOptions, CompanionProcess
-    from cpf_guidance.link.team_clock import ClockMode
-    from cpf_guidance.sitl.session import assign_ports
+    from cpf_guidance.companion.process import CompanionOptions, CompanionProcess
+    from cpf_guidance.companion.clock import ClockMode
+    from cpf_guidance.session.sitl import assign_ports
 
     m = assign_ports(load_mission(FIG3, ["session.clock=unix"]))
     url = f"udpout://127.0.0.1:{m.aircraft[0].link.autopilot_port}"

@@ -19,10 +19,10 @@ import pytest
 from sitl_helpers import FIG3, ROOT, read_tlog
 
 from cpf_guidance.core.types import CoordUpdate
-from cpf_guidance.link.codec import LinkCodec, SigningConfig, set_mode
+from cpf_guidance.wire.codec import LinkCodec, SigningConfig, set_mode
 from cpf_guidance.mission import load_mission
-from cpf_guidance.simulate import run_inprocess
-from cpf_guidance.sitl.session import SessionOptions, run_session
+from cpf_guidance.session.inprocess import run_inprocess
+from cpf_guidance.session.sitl import SessionOptions, run_session
 
 FAULTS = [
     "coordination.mu_m=0.01", "coordination.refresh_s=0.5",
@@ -129,7 +129,7 @@ def test_coordination_link_rejects_unsigned_forged_and_replayed_frames():
     """A NeighbourLink with the mission key: a frame signed with another key, an unsigned
     one, and a replay of an authentic one are rejected by reason; the authentic one is
     taken once."""
-    from cpf_guidance.link.neighbours import NeighbourLink
+    from cpf_guidance.companion.neighbours import NeighbourLink
 
     key = bytes(range(32))
     rx = NeighbourLink(1, ("127.0.0.1", 0), {2: ("127.0.0.1", 9)},

@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 from sitl_helpers import FIG3, read_tlog
 
-from cpf_guidance.link.udp import find_free_udp_ports
+from cpf_guidance.wire.udp import find_free_udp_ports
 from cpf_guidance.mission import load_mission
-from cpf_guidance.sitl.session import SessionOptions, run_session
+from cpf_guidance.session.sitl import SessionOptions, run_session
 
 MAVPROXY = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent)) or shutil.which(
     "mavproxy.py")

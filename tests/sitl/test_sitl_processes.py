@@ -15,8 +15,8 @@ from sitl_helpers import FIG3, ROOT, processes_mentioning, read_tlog, wait_no_pr
 
 from cpf_guidance.core.types import MessageKind
 from cpf_guidance.mission import load_mission
-from cpf_guidance.simulate import run_inprocess
-from cpf_guidance.sitl.session import SessionOptions, run_session
+from cpf_guidance.session.inprocess import run_inprocess
+from cpf_guidance.session.sitl import SessionOptions, run_session
 
 
 def _start_cli(out: Path, *extra: str) -> subprocess.Popen:
@@ -125,7 +125,7 @@ def test_session_survives_garbage_and_strangers_and_counts_them(tmp_path):
     exactly as without them, and the processes count what they dropped (the coordination
     links are signed: the stranger's unsigned frames go no further than the codec)."""
     from cpf_guidance.core.types import CoordUpdate
-    from cpf_guidance.link.codec import LinkCodec, set_mode
+    from cpf_guidance.wire.codec import LinkCodec, set_mode
 
     sets = ["session.duration_s=30", "coordination.mu_m=0.01", "guidance.rate_hz=50"]
     clean = run_session(SessionOptions(load_mission(FIG3, sets), tmp_path / "clean",

@@ -10,9 +10,9 @@ import pytest
 from sitl_helpers import FIG3, ROOT, processes_mentioning, read_tlog
 
 from cpf_guidance.mission import load_mission
-from cpf_guidance.runfolder import read_events
-from cpf_guidance.simulate import run_inprocess
-from cpf_guidance.sitl.session import SessionOptions, run_session
+from cpf_guidance.session.runfolder import read_events
+from cpf_guidance.session.inprocess import run_inprocess
+from cpf_guidance.session.sitl import SessionOptions, run_session
 
 FIG3_6S = ["coordination.mu_m=0.01", "session.duration_s=6"]
 
@@ -21,7 +21,7 @@ FIG3_6S = ["coordination.mu_m=0.01", "session.duration_s=6"]
 def fig3_sessions(tmp_path_factory):
     """Two lockstep sessions and the in-process autopilot road, same mission and seed (and
     the same signing key and epoch: the signatures are in the tlogs)."""
-    from cpf_guidance.security import write_key
+    from cpf_guidance.wire.signing import write_key
 
     base = tmp_path_factory.mktemp("fig3")
     write_key(base / "mission.key")

@@ -1,0 +1,338 @@
+"""The companion's logic, sans-IO: MAVLink from the autopilot in, guidance commands out.
+
+A :class:`CompanionCore` wraps one :class:`~cpf_guidance.core.agent.Agent`. It is what the
+``cpf companion`` process runs between its sockets, and what the in-process simulation runs
+against the same autopilot stand-in without sockets, so both fly with the same numbers.
+
+- On start it asks for the streams it needs at the guidance rate (MAV_CMD_SET_MESSAGE_INTERVAL:
+  GLOBAL_POSITION_INT, ATTITUDE, VFR_HUD, LOCAL_POSITION_NED, WIND; SYSTEM_TIME at 1 Hz).
+- A frame is due when a GLOBAL_POSITION_INT with a new ``time_boot_ms`` has arrived (an
+  ArduPlane-like stand-in sends it after the frame's other streams); the estimate comes from
+  it and the latest ATTITUDE, VFR_HUD, WIND and LOCAL_POSITION_NED
+  (:func:`~cpf_guidance.wire.telemetry.estimate_from_telemetry`).
+- Its guidance and its time stamps run on a :class:`~cpf_guidance.companion.clock.TeamClock`
+  (``CompanionConfig.clock``): the autopilot's clock (time_boot_ms, the default) or UNIX
+  time learnt from SYSTEM_TIME (``unix``: what a real team flies on). Until the ``unix``
+  time base is known a due frame runs no guidance (state WAITING_CLOCK, nothing sent), and
+  a frame whose guidance time is not after the last step's (the time base jumped back, the
+  autopilot rebooted) is held, never stepped backwards; both are counted. A frame is always
+  named by its autopilot time (``CompanionStep.autopilot_us``: the lockstep's frame
+  identity), whatever the guidance clock.
+- Airspeeds: ArduPlane's (VFR_HUD.airspeed, GUIDED_CHANGE_SPEED) are equivalent airspeed
+  (EAS); the guidance computes true airspeed (TAS). The core converts with the autopilot's
+  own EAS2TAS when it reports one (AIRSPEED_AUTOCAL, sent while ArduPilot calibrates its
+  airspeed sensor; used for ``EAS2TAS_FRESH_MS`` after it arrives), else with the ISA
+  density at the altitude AMSL of GLOBAL_POSITION_INT
+  (:func:`~cpf_guidance.core.atmosphere.eas2tas_isa`): the estimate's airspeed is
+  VFR_HUD · eas2tas, the airspeed sent is the command / eas2tas.
+- It never arms, takes off or changes mode: it engages when the autopilot's HEARTBEAT says
+  GUIDED (ArduPlane custom_mode 15) and only then. Out of GUIDED it stops commanding and tells
+  its neighbours it left (CPF_EVENT with LEAVING); back in GUIDED it rejoins.
+- Engaged, it sends the roll at every guidance step (SET_ATTITUDE_TARGET, type_mask 198, roll
+  only: altitude and airspeed stay with the autopilot), the airspeed with
+  MAV_CMD_GUIDED_CHANGE_SPEED only when its value, rounded to ``airspeed_step_mps``, changes,
+  and the altitude with MAV_CMD_GUIDED_CHANGE_ALTITUDE (AMSL) when it changes.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections import Counter
+from dataclasses import dataclass, field, replace
+
+from cpf_guidance.core.agent import Agent, AgentStatus
+from cpf_guidance.core.atmosphere import eas2tas_isa
+from cpf_guidance.core.types import CoordMessage, Outbound
+from cpf_guidance.wire import cpfmav
+from cpf_guidance.wire.codec import (
+    guided_change_altitude, guided_change_speed, set_attitude_target_roll, set_message_interval,
+    telemetry_from_mavlink,
+)
+from cpf_guidance.companion.clock import ClockMode, TeamClock
+from cpf_guidance.wire.telemetry import (
+    Attitude, GlobalPositionInt, LocalPositionNed, VfrHud, Wind, estimate_from_telemetry,
+)
+
+__all__ = ["EngageState", "CompanionConfig", "CompanionStep", "CompanionCore",
+           "GUIDED_MODE", "ONBOARD_COMPONENT_ID"]
+
+GUIDED_MODE = 15  # ArduPlane custom_mode
+EAS2TAS_FRESH_MS = 5000  # how long a reported EAS2TAS is used (autopilot ms)
+EAS2TAS_RANGE = (0.5, 5.0)  # a reported EAS2TAS outside this is refused (and counted)
+ONBOARD_COMPONENT_ID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
+
+
+#: where :meth:`CompanionCore.on_autopilot` keeps the latest of each telemetry message
+_TELEMETRY_SLOT: dict[int, str] = {
+    cpfmav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: "_gpi",
+    cpfmav.MAVLINK_MSG_ID_ATTITUDE: "_att",
+    cpfmav.MAVLINK_MSG_ID_VFR_HUD: "_hud",
+    cpfmav.MAVLINK_MSG_ID_WIND: "_wind",
+    cpfmav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: "_lpn",
+}
+
+
+class EngageState(enum.Enum):
+    WAITING_TELEMETRY = "waiting_telemetry"
+    WAITING_CLOCK = "waiting_clock"  # telemetry flows, the unix time base is not known yet
+    WAITING_GUIDED = "waiting_guided"
+    ENGAGED = "engaged"
+    DISENGAGED = "disengaged"  # was engaged, the autopilot left GUIDED
+    AUTOPILOT_LOST = "autopilot_lost"  # nothing heard from the autopilot for too long
+
+
+@dataclass(frozen=True, slots=True)
+class CompanionConfig:
+    aircraft_id: int
+    guidance_rate_hz: float
+    origin_lat_deg: float
+    origin_lon_deg: float
+    origin_alt_m: float
+    autopilot_system_id: int | None = None  # default: the aircraft id
+    autopilot_component_id: int = 1
+    airspeed_step_mps: float = 0.1
+    altitude_step_m: float = 0.5
+    clock: ClockMode = ClockMode.AUTOPILOT  # the guidance's time base (team_clock)
+
+    @property
+    def target_system(self) -> int:
+        return self.aircraft_id if self.autopilot_system_id is None else self.autopilot_system_id
+
+
+@dataclass(frozen=True, slots=True)
+class CompanionStep:
+    """One frame: what to send to the autopilot, what to send to the neighbours.
+
+    ``t_us`` is the guidance time of the step (None: no guidance ran, the time base is
+    unknown or went back); ``autopilot_us`` the autopilot's time of the frame
+    (time_boot_ms · 1000), which names the frame towards the autopilot.
+    """
+
+    t_us: int | None
+    to_autopilot: tuple[cpfmav.MAVLink_message, ...]
+    to_neighbours: tuple[Outbound, ...]
+    status: AgentStatus | None
+    state: EngageState
+    autopilot_us: int
+
+
+@dataclass
+class CompanionCounters:
+    steps: int = 0
+    roll_commands: int = 0
+    speed_commands: int = 0
+    altitude_commands: int = 0
+    acks: Counter = field(default_factory=Counter)  # (command, result) → count
+    dropped_before_engage: int = 0
+    mode_changes: list[tuple[int, int]] = field(default_factory=list)  # (t_us, custom_mode)
+    autopilot_lost: list[int] = field(default_factory=list)  # autopilot µs of each loss
+    autopilot_back: list[int] = field(default_factory=list)  # autopilot µs of each recovery
+    invalid_telemetry: int = 0  # steps skipped: the telemetry gave a non-finite estimate
+    waiting_clock: int = 0  # frames without guidance: no time base yet (unix clock)
+    clock_held: int = 0  # frames without guidance: the guidance time did not advance
+    eas2tas_refused: int = 0  # AIRSPEED_AUTOCAL with a non-finite or implausible EAS2TAS
+
+
+def _finite_estimate(est) -> bool:
+    return math.isfinite(est.north_m + est.east_m + est.alt_m + est.vn_mps + est.ve_mps
+                         + est.airspeed_mps + est.roll_rad + est.yaw_rad + est.wind_n_mps
+                         + est.wind_e_mps)
+
+
+class CompanionCore:
+    """Sans-IO companion: feed it the autopilot's messages, poll it once they are drained."""
+
+    def __init__(self, agent: Agent, config: CompanionConfig) -> None:
+        self.agent = agent
+        self.cfg = config
+        self.state = EngageState.WAITING_TELEMETRY
+        self.counters = CompanionCounters()
+        self._mode: int | None = None
+        self._gpi: GlobalPositionInt | None = None
+        self._att: Attitude | None = None
+        self._hud: VfrHud | None = None
+        self._wind: Wind | None = None
+        self._lpn: LocalPositionNed | None = None
+        self._eas2tas_reported: tuple[float, int] | None = None  # (EAS2TAS, time_boot_ms)
+        self._last_step_ms: int | None = None
+        self._last_t_us: int | None = None  # guidance time of the last step run
+        self.clock = TeamClock(config.clock)
+        self._sent_airspeed: float | None = None
+        self._sent_altitude: float | None = None
+        self._ever_engaged = False
+
+    # ---------------------------------------------------------------- start
+    def startup_messages(self) -> list[cpfmav.MAVLink_message]:
+        """Stream requests for the guidance rate (send once, and again after a reconnect)."""
+        period = int(round(1_000_000 / self.cfg.guidance_rate_hz))
+        ts, tc = self.cfg.target_system, self.cfg.autopilot_component_id
+        ids = (cpfmav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, cpfmav.MAVLINK_MSG_ID_ATTITUDE,
+               cpfmav.MAVLINK_MSG_ID_VFR_HUD, cpfmav.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+               cpfmav.MAVLINK_MSG_ID_WIND)
+        out = [set_message_interval(mid, period, ts, tc) for mid in ids]
+        out.append(set_message_interval(cpfmav.MAVLINK_MSG_ID_SYSTEM_TIME, 1_000_000, ts, tc))
+        return out
+
+    # ---------------------------------------------------------------- input
+    def on_autopilot(self, msg: cpfmav.MAVLink_message) -> None:
+        """Take one message from the autopilot (others' system ids are the caller's to drop)."""
+        mid = msg.get_msgId()
+        if mid == cpfmav.MAVLINK_MSG_ID_HEARTBEAT:
+            if msg.type == cpfmav.MAV_TYPE_GCS:
+                return
+            self._mode = int(msg.custom_mode)
+            return
+        if mid == cpfmav.MAVLINK_MSG_ID_COMMAND_ACK:
+            self.counters.acks[(int(msg.command), int(msg.result))] += 1
+            return
+        if mid == cpfmav.MAVLINK_MSG_ID_SYSTEM_TIME:
+            self.clock.on_system_time(int(msg.time_unix_usec), int(msg.time_boot_ms))
+            return
+        if mid == cpfmav.MAVLINK_MSG_ID_AIRSPEED_AUTOCAL:
+            r = float(msg.EAS2TAS)
+            if math.isfinite(r) and EAS2TAS_RANGE[0] <= r <= EAS2TAS_RANGE[1]:
+                at = self._gpi.time_boot_ms if self._gpi is not None else 0
+                self._eas2tas_reported = (r, at)
+            else:
+                self.counters.eas2tas_refused += 1
+            return
+        slot = _TELEMETRY_SLOT.get(mid)
+        if slot is not None:
+            setattr(self, slot, telemetry_from_mavlink(msg))
+
+    def autopilot_lost(self, autopilot_us: int) -> CompanionStep:
+        """The transport has heard nothing from the autopilot for too long (its own clock
+        decides; ``autopilot_us`` is the autopilot time it has reached): stop commanding,
+        say so (state AUTOPILOT_LOST, and LEAVING to the neighbours), and resume when
+        telemetry comes back."""
+        out: list[Outbound] = []
+        t_us = self.clock.guidance_us(autopilot_us)
+        if self.state is not EngageState.AUTOPILOT_LOST:
+            self.counters.autopilot_lost.append(autopilot_us)
+            if self.state is EngageState.ENGAGED and t_us is not None:
+                out = self.agent.disengage(t_us / 1_000_000)
+            self.state = EngageState.AUTOPILOT_LOST
+            self._sent_airspeed = self._sent_altitude = None
+        return CompanionStep(t_us, (), tuple(out), None, self.state, autopilot_us)
+
+    @property
+    def eas2tas(self) -> float:
+        """TAS/EAS now: the autopilot's recent EAS2TAS, else ISA at GLOBAL_POSITION_INT's
+        altitude AMSL (1 before any position)."""
+        gpi = self._gpi
+        rep = self._eas2tas_reported
+        if rep is not None and (gpi is None or gpi.time_boot_ms - rep[1] <= EAS2TAS_FRESH_MS):
+            return rep[0]
+        return 1.0 if gpi is None else eas2tas_isa(gpi.alt / 1000.0)
+
+    @property
+    def step_due(self) -> bool:
+        """A frame is due (new telemetry); :meth:`poll` then returns a step, with or without
+        guidance (see :attr:`due_t_us`)."""
+        return (self._gpi is not None and self._att is not None and self._hud is not None
+                and self._gpi.time_boot_ms != self._last_step_ms)
+
+    @property
+    def due_autopilot_us(self) -> int | None:
+        """Autopilot time (µs, time_boot_ms · 1000) of the frame due now, None if none is."""
+        return self._gpi.time_boot_ms * 1000 if self.step_due else None  # type: ignore[union-attr]
+
+    @property
+    def due_t_us(self) -> int | None:
+        """Guidance time (µs) of the step :meth:`poll` would run now; None if no frame is
+        due or if the due frame runs no guidance (no time base yet, or it did not advance)."""
+        ap = self.due_autopilot_us
+        if ap is None:
+            return None
+        t = self.clock.guidance_us(ap)
+        if t is None or (self._last_t_us is not None and t <= self._last_t_us):
+            return None
+        return t
+
+    @property
+    def last_step_ms(self) -> int | None:
+        """time_boot_ms of the last step run (None before the first)."""
+        return self._last_step_ms
+
+    # ---------------------------------------------------------------- one step
+    def poll(self, inbox: list[CoordMessage]) -> CompanionStep | None:
+        """Run a guidance step if one is due; ``inbox`` holds the coordination messages
+        received since the last step (the caller drains its socket first)."""
+        if not self.step_due:
+            return None
+        assert self._gpi is not None and self._att is not None and self._hud is not None
+        t_us = self.due_t_us
+        self._last_step_ms = self._gpi.time_boot_ms
+        ap_us = self._gpi.time_boot_ms * 1000
+        if t_us is None:  # no guidance this frame: wait for the time base, never go back
+            if not self.clock.known:
+                self.counters.waiting_clock += 1
+                if self.state is EngageState.WAITING_TELEMETRY:
+                    self.state = EngageState.WAITING_CLOCK
+            else:
+                self.counters.clock_held += 1
+            return CompanionStep(None, (), (), None, self.state, ap_us)
+        self._last_t_us = t_us
+        t_s = t_us / 1_000_000
+        self.counters.steps += 1
+        guided = self._mode == GUIDED_MODE
+        to_ap: list[cpfmav.MAVLink_message] = []
+        out: list[Outbound] = []
+        if self.state is EngageState.AUTOPILOT_LOST:
+            self.counters.autopilot_back.append(ap_us)
+            self.state = EngageState.DISENGAGED if self._ever_engaged else \
+                EngageState.WAITING_GUIDED
+        if not guided:
+            if self.state is EngageState.ENGAGED:
+                out = self.agent.disengage(t_s)
+                self.state = EngageState.DISENGAGED
+                self._sent_airspeed = self._sent_altitude = None
+            elif self.state in (EngageState.WAITING_TELEMETRY, EngageState.WAITING_CLOCK):
+                self.state = EngageState.WAITING_GUIDED
+            if self.agent.coord.started:
+                out += self.agent.absorb(t_s, inbox)
+            elif inbox:
+                self.counters.dropped_before_engage += len(inbox)
+            return CompanionStep(t_us, (), tuple(out), None, self.state, ap_us)
+        if self.state is EngageState.DISENGAGED:
+            out = self.agent.reengage(t_s)
+        self.state = EngageState.ENGAGED
+        self._ever_engaged = True
+        try:
+            est = estimate_from_telemetry(
+                self._gpi, self._att, self._hud, self._wind, self._lpn,
+                origin_lat_deg=self.cfg.origin_lat_deg, origin_lon_deg=self.cfg.origin_lon_deg,
+                origin_alt_m=self.cfg.origin_alt_m)
+        except (ValueError, OverflowError):  # e.g. an infinite wind direction
+            est = None
+        ratio = self.eas2tas
+        if est is not None:
+            est = replace(est, airspeed_mps=est.airspeed_mps * ratio,  # VFR_HUD is EAS
+                          eas2tas=ratio)
+        if est is None or not _finite_estimate(est):
+            # never fly on NaN: hold, say nothing (the autopilot lapses to loiter in 3 s)
+            self.counters.invalid_telemetry += 1
+            return CompanionStep(t_us, (), tuple(out), None, self.state, ap_us)
+        cmd, more = self.agent.step(t_s, est, inbox)
+        if not math.isfinite(cmd.roll_rad + cmd.airspeed_mps + cmd.altitude_m):
+            self.counters.invalid_telemetry += 1
+            return CompanionStep(t_us, (), tuple(out + more), None, self.state, ap_us)
+        out += more
+        ts, tc = self.cfg.target_system, self.cfg.autopilot_component_id
+        to_ap.append(set_attitude_target_roll(cmd.roll_rad, self._gpi.time_boot_ms, ts, tc))
+        self.counters.roll_commands += 1
+        air = round(cmd.airspeed_mps / ratio / self.cfg.airspeed_step_mps) \
+            * self.cfg.airspeed_step_mps  # GUIDED_CHANGE_SPEED takes EAS
+        if air != self._sent_airspeed:
+            to_ap.append(guided_change_speed(air, ts, tc))
+            self._sent_airspeed = air
+            self.counters.speed_commands += 1
+        alt = self.cfg.origin_alt_m + round(cmd.altitude_m / self.cfg.altitude_step_m) \
+            * self.cfg.altitude_step_m
+        if alt != self._sent_altitude:
+            to_ap.append(guided_change_altitude(alt, ts, tc, frame=cpfmav.MAV_FRAME_GLOBAL))
+            self._sent_altitude = alt
+            self.counters.altitude_commands += 1
+        return CompanionStep(t_us, tuple(to_ap), tuple(out), self.agent.status, self.state,
+                            ap_us)

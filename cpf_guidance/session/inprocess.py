@@ -1,0 +1,348 @@
+"""The in-process team simulation (``cpf simulate``): every agent and vehicle in one process.
+
+Per guidance frame k (t = k · frame, integer microseconds, as the lockstep SITL does):
+deliver the coordination messages due (sent at frame k − 1 or earlier), then for each aircraft
+in id order: estimate → ``Agent.step`` → command to the vehicle, messages onto the bus; then
+advance every vehicle by one frame. No sockets; the agents are the ones a companion runs.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Callable, Protocol
+
+from cpf_guidance.session.bus import InMemoryBus
+from cpf_guidance.core.agent import Agent
+from cpf_guidance.core.types import AutopilotCommand, VehicleEstimate, seconds
+from cpf_guidance.vehicles.estimation import Estimator, noise_from_mission
+from cpf_guidance.mission.faults import FaultTimeline, network_faults
+from cpf_guidance.mission import Mission, MissionError, Problem, build_agent_params
+from cpf_guidance.vehicles.unicycle import UnicycleParams, UnicycleState
+from cpf_guidance.vehicles.unicycle_vehicle import UnicycleVehicle
+from cpf_guidance.session.runfolder import RunOutcome, TeamLog, summarize, write_run_folder
+from cpf_guidance.seeding import rng
+
+__all__ = ["SimVehicle", "run_inprocess", "make_unicycle_team", "VEHICLE_FACTORIES"]
+
+
+class SimVehicle(Protocol):
+    """A simulated aircraft as the team runner drives it."""
+
+    aircraft_id: int
+    model_name: str
+
+    def estimate(self) -> VehicleEstimate: ...
+
+    def truth(self) -> dict[str, float]: ...
+
+    def apply(self, cmd: AutopilotCommand) -> None: ...
+
+    def advance(self, duration_us: int) -> None: ...
+
+    def outcome(self) -> str | None: ...
+
+
+def make_unicycle_team(mission: Mission) -> dict[int, SimVehicle]:
+    """One unicycle-plus-lag vehicle per aircraft, at the mission's start states."""
+    u = mission.model.unicycle
+    params = UnicycleParams(u.lambda_v, u.lambda_phi)
+    noise = noise_from_mission(mission.environment.noise)
+    frame_s = 1.0 / mission.guidance.rate_hz
+    team: dict[int, SimVehicle] = {}
+    for a in mission.aircraft:
+        v0 = a.start.airspeed_mps if a.start.airspeed_mps is not None else mission.speed.vd_mps
+        start = UnicycleState(a.start.north_m, a.start.east_m, math.radians(a.start.heading_deg),
+                              v0, 0.0)
+        est = Estimator(noise, rng(mission.seed, a.id, "estimation"), frame_s)
+        team[a.id] = UnicycleVehicle(a.id, start, params, u.dt_s, a.altitude_m, est)
+    return team
+
+
+def _jsbsim_team(mission: Mission) -> dict[int, SimVehicle]:
+    from cpf_guidance.vehicles.jsbsim_team import make_jsbsim_team  # imported only when asked for
+    return make_jsbsim_team(mission)
+
+
+VEHICLE_FACTORIES: dict[str, Callable[[Mission], dict[int, SimVehicle]]] = {
+    "unicycle": make_unicycle_team,
+    "jsbsim": _jsbsim_team,
+}
+
+_OUTCOMES = {o.value: o for o in RunOutcome}
+
+
+class Road(enum.Enum):
+    """How commands and telemetry travel inside the process."""
+
+    DIRECT = "direct"  # agent ↔ vehicle, no autopilot (the paper's setting)
+    AUTOPILOT = "autopilot"  # agent ↔ companion core ↔ MAVLink messages ↔ stand-in ↔ vehicle
+
+
+def run_inprocess(mission: Mission, model: str | None = None, out: Path | None = None, *,
+                  plots: bool = True, progress: bool = False, road: Road | str | None = None,
+                  stop: Callable[[], bool] | None = None) -> tuple[dict, TeamLog]:
+    """Fly the whole team in this process; write the run folder if ``out`` is given.
+
+    ``road`` defaults to DIRECT for the unicycle model and AUTOPILOT for JSBSim: then every
+    aircraft flies behind the same ArduPlane-like stand-in and companion logic as in the SITL
+    (telemetry quantized as MAVLink carries it, commands encoded and decoded), only without
+    sockets, so the two give the same events. ``stop`` is asked after every frame; once it
+    returns True (Ctrl-C, SIGTERM) the run ends there with outcome INTERRUPTED, its folder
+    written as for any other ending. Returns (summary, log); the summary's ``outcome`` says
+    why the run ended (NO_CLOCK: on the unix clock an aircraft never had a UNIX time).
+    """
+    model = model or mission.model.default
+    road = Road(road) if road is not None else (Road.DIRECT if model == "unicycle"
+                                                else Road.AUTOPILOT)
+    wall0 = time.perf_counter()
+    log = TeamLog(mission)
+    try:
+        vehicles = VEHICLE_FACTORIES[model](mission)
+    except Exception as exc:  # a failed trim names the aircraft; the run folder says so
+        if type(exc).__name__ != "TrimError":
+            raise
+        summary = summarize(log, model=model, transport="inproc",
+                            wall_s=time.perf_counter() - wall0,
+                            outcome=RunOutcome.TRIM_FAILED, reason=str(exc))
+        if out is not None:
+            write_run_folder(Path(out), log, summary, plots=False)
+        return summary, log
+    agents = {aid: Agent(build_agent_params(mission, aid)) for aid in sorted(vehicles)}
+    bus = bus_for(mission)
+    timeline = FaultTimeline(mission)
+    if road is Road.DIRECT and timeline.needs_autopilot:
+        raise MissionError([Problem("faults", "link cuts and mode changes need an autopilot: "
+                                    "fly this mission on the autopilot road")])
+    frame_us = mission.frame_us
+    n_frames = int(round(mission.session.duration_s * 1_000_000 / frame_us))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=n_frames, unit="frame", desc=f"{mission.name} [{model}]",
+                   mininterval=0.5, leave=False)
+    runner = _direct_frames if road is Road.DIRECT else _autopilot_frames
+    outcome, reason = RunOutcome.COMPLETED, ""
+    shifts: dict[int, int] = {}  # guidance minus session time of each agent (autopilot road)
+    frames = runner(mission, vehicles, agents, bus, log, n_frames, timeline, shifts)
+    loop0 = time.perf_counter()
+    try:
+        for k, failed in frames:
+            if bar is not None and k % 50 == 0:
+                bar.update(50 if k else 1)
+            if failed is not None:
+                outcome = _OUTCOMES.get(failed[1], RunOutcome.NUMERICAL_FAILURE)
+                reason = (f"aircraft {failed[0]}: {failed[1]} at "
+                          f"t = {seconds((k + 1) * frame_us):.2f} s")
+                detail = getattr(vehicles[failed[0]], "outcome_detail", None)
+                if detail is not None and detail():
+                    reason += f" ({detail()})"
+                break
+            if stop is not None and stop():
+                outcome = RunOutcome.INTERRUPTED
+                reason = (f"interrupted (Ctrl-C or SIGTERM) at t = "
+                          f"{seconds((k + 1) * frame_us):.2f} s")
+                break
+    except KeyboardInterrupt:  # the run folder keeps what was flown
+        frames.close()
+        flown = min(log.frames(aid) for aid in agents)
+        outcome = RunOutcome.INTERRUPTED
+        reason = f"interrupted (Ctrl-C) at t = {seconds(flown * frame_us):.2f} s"
+    except BaseException:  # a bug: the time series flown so far is still written
+        frames.close()
+        if out is not None:
+            Path(out).mkdir(parents=True, exist_ok=True)
+            log.write_timeseries(Path(out) / "timeseries.csv")
+        raise
+    loop_wall_s = time.perf_counter() - loop0
+    if bar is not None:
+        bar.close()
+    for aid, agent in agents.items():
+        collect_totals(log, aid, agent, shifts.get(aid, 0))
+    if outcome is RunOutcome.COMPLETED:
+        outcome, reason = clock_outcome(log)
+    summary = summarize(log, model=model, transport="inproc",
+                        wall_s=time.perf_counter() - wall0, outcome=outcome, reason=reason,
+                        extra={"road": road.value, "loop_wall_s": loop_wall_s,
+                               "network": {"sent": bus.sent, "lost": bus.lost,
+                                           "duplicated": bus.duplicated}})
+    if out is not None:
+        write_run_folder(Path(out), log, summary, plots=plots)
+    return summary, log
+
+
+def bus_for(mission: Mission) -> InMemoryBus:
+    """The in-memory coordination network with the mission's faults, all and per link (one
+    seeded stream per directed link, as the SITL's receivers draw them)."""
+    return InMemoryBus(mission.frame_us, network=network_faults(mission))
+
+
+def session_shift_us(core, boot_us: int = 0) -> int:
+    """Guidance time minus session time (µs) of a companion core whose stand-in booted
+    ``boot_us`` before the session: its clock's offset plus the boot time (0 when every
+    clock is the session's; 0 as well for a unix clock whose UNIX time at t = 0 is the team
+    epoch). A clock never learnt counts as the autopilot's."""
+    off = core.clock.offset_us
+    return (off if off is not None else 0) + boot_us
+
+
+def collect_totals(log: TeamLog, aid: int, agent: Agent, shift_us: int = 0) -> None:
+    """Copy an agent's counters and events into the run log (both transports use it); the
+    agent's times (its guidance clock) are moved back by ``shift_us`` into session time."""
+    c = agent.coord.counters
+    tot = log.totals[aid]
+    tot.events, tot.refreshes = c.events, c.refreshes
+    tot.messages_sent, tot.messages_received = c.messages_sent, c.messages_received
+    tot.exchanges = c.exchanges
+    tot.rejected_by_reason = agent.rejected
+    tot.messages_rejected = sum(tot.rejected_by_reason.values())
+    tot.roll_saturated_s = agent.roll_saturated_s
+    tot.airspeed_saturated_s = agent.airspeed_saturated_s
+    tot.vr_saturated_s = c.vr_saturated_s
+    tot.dropped = list(c.dropped)
+    log.events[aid] = list(agent.coord.events)
+    if shift_us:
+        shift_s = shift_us / 1e6
+        tot.dropped = [(t - shift_s, j, why) for t, j, why in tot.dropped]
+        log.events[aid] = [replace(e, t_s=e.t_s - shift_s) for e in log.events[aid]]
+
+
+def _advance_all(vehicles, frame_us):
+    failed = None
+    for aid, veh in vehicles.items():
+        veh.advance(frame_us)
+        why = veh.outcome()
+        if why is not None and failed is None:
+            failed = (aid, why)
+    return failed
+
+
+def _direct_frames(mission, vehicles, agents, bus, log, n_frames, timeline, shifts):
+    frame_us = mission.frame_us
+    for k in range(n_frames):
+        t_us = k * frame_us
+        t_s = seconds(t_us)
+        inbox = bus.deliver(t_us)
+        for aid, agent in agents.items():
+            veh = vehicles[aid]
+            if timeline.killed(aid, t_us):  # the vehicle holds its last command
+                log.add(aid, t_s, veh.truth(), None)
+                continue
+            cmd, outgoing = agent.step(t_s, veh.estimate(), inbox.get(aid, []))
+            _send(bus, timeline, t_us, aid, outgoing)
+            veh.apply(cmd)
+            log.add(aid, t_s, veh.truth(), agent.status, cmd.altitude_m)
+        yield k, _advance_all(vehicles, frame_us)
+
+
+def _send(bus, timeline, t_us, aid, outgoing) -> None:
+    if timeline.silenced(aid, t_us):
+        bus.drop(outgoing)
+    else:
+        bus.send(t_us, aid, outgoing)
+
+
+AUTOPILOT_TIMEOUT_US = 1_000_000  # a companion declares its autopilot lost after 1 s of silence
+
+
+def _autopilot_frames(mission, vehicles, agents, bus, log, n_frames, timeline, shifts):
+    from cpf_guidance.standin.endpoint import PlaneMode
+    from cpf_guidance.wire.codec import LinkCodec
+    from cpf_guidance.companion.core import (
+        ONBOARD_COMPONENT_ID, CompanionConfig, CompanionCore,
+    )
+    from cpf_guidance.companion.clock import ClockMode
+    from cpf_guidance.standin.aircraft import build_standin
+
+    o = mission.origin
+    clock = ClockMode(mission.session.clock)
+    standins = {aid: build_standin(mission, aid, vehicles[aid]) for aid in agents}
+    cores = {aid: CompanionCore(agents[aid], CompanionConfig(
+        aid, mission.guidance.rate_hz, o.lat_deg, o.lon_deg, o.alt_m, clock=clock))
+        for aid in agents}
+    # commands go through bytes (the wire's float32 rounding); telemetry messages are built
+    # from already-quantized fields and pass as objects, which is exact
+    up = {aid: LinkCodec(aid, ONBOARD_COMPONENT_ID) for aid in agents}
+    down = {aid: LinkCodec(aid, 1) for aid in agents}
+    pending: dict[int, list] = {aid: [] for aid in agents}  # news a silent companion missed
+    heard_us = {aid: 0 for aid in agents}
+
+    def to_standin(aid, t_us, msgs, deliver_replies=True):
+        decoded = [m for b in (up[aid].encode(x) for x in msgs)
+                   for m in down[aid].decode_datagram(b).messages]
+        for reply in standins[aid].command(t_us, decoded):
+            if deliver_replies:
+                cores[aid].on_autopilot(reply)
+
+    for aid in agents:
+        to_standin(aid, 0, cores[aid].startup_messages())
+    try:
+        frame_us = mission.frame_us
+        for k in range(n_frames):
+            t_us = k * frame_us
+            t_s = seconds(t_us)
+            inbox = bus.deliver(t_us)
+            for change in timeline.modes_at(t_us):
+                standins[change.aircraft].set_mode(PlaneMode[change.mode], t_us)
+            for aid in agents:
+                core, standin = cores[aid], standins[aid]
+                telemetry = standin.telemetry(t_us)
+                news = pending[aid] + inbox.get(aid, [])
+                alive = not timeline.killed(aid, t_us)
+                linked = not timeline.link_cut(aid, t_us)
+                step = None
+                if alive and linked:
+                    for m in telemetry:
+                        core.on_autopilot(m)
+                    heard_us[aid] = t_us
+                    ran = core.due_t_us is not None  # else no time base: the news wait
+                    step = core.poll(news if ran else [])
+                    if step is None:
+                        raise RuntimeError(
+                            f"aircraft {aid}: no telemetry for the frame at {t_s} s")
+                    pending[aid] = [] if ran else news
+                    _send(bus, timeline, t_us, aid, list(step.to_neighbours))
+                    to_standin(aid, t_us, step.to_autopilot)
+                else:
+                    if alive and t_us - heard_us[aid] >= AUTOPILOT_TIMEOUT_US:
+                        lost = core.autopilot_lost(standin.autopilot_us(t_us))
+                        _send(bus, timeline, t_us, aid, list(lost.to_neighbours))
+                    pending[aid] = news if alive else []
+                    to_standin(aid, t_us, [], deliver_replies=False)
+                cmd = standin.last_command
+                log.add(aid, t_s, vehicles[aid].truth(), step.status if step else None,
+                        cmd.altitude_m if cmd is not None else float("nan"))
+            yield k, _advance_all(vehicles, frame_us)
+    finally:
+        for aid, core in cores.items():
+            log.totals[aid].extra.update(companion_extra(core, standins[aid].boot_us))
+            shifts[aid] = session_shift_us(core, standins[aid].boot_us)
+
+
+def clock_outcome(log: TeamLog) -> tuple[RunOutcome, str]:
+    """NO_CLOCK, naming the aircraft, when a companion on the unix clock never learnt a UNIX
+    time (no GPS time from its autopilot for the whole run: it never flew); else
+    COMPLETED. Read from the companions' ``clock`` reports in ``log.totals``."""
+    never = [aid for aid, tot in log.totals.items()
+             if isinstance(tot.extra.get("clock"), dict) and tot.extra["clock"]["mode"] == "unix"
+             and tot.extra["clock"].get("offset_s") is None]
+    if not never:
+        return RunOutcome.COMPLETED, ""
+    return RunOutcome.NO_CLOCK, (
+        f"aircraft {', '.join(map(str, never))}: clock unix, but no UNIX time from the "
+        f"autopilot for the whole run (SYSTEM_TIME without GPS time): never flew")
+
+
+def companion_extra(core, boot_us: int = 0) -> dict:
+    """A companion core's per-aircraft summary entries (the SITL's companions report the
+    same); times in session time (autopilot time minus the stand-in's ``boot_us``)."""
+    c = core.counters
+    return {"autopilot_lost_s": [seconds(t - boot_us) for t in c.autopilot_lost],
+            "autopilot_back_s": [seconds(t - boot_us) for t in c.autopilot_back],
+            "speed_commands": c.speed_commands,
+            "final_state": core.state.value,
+            "clock": {**core.clock.report(), "waiting_frames": c.waiting_clock,
+                      "held_frames": c.clock_held}}

@@ -1,0 +1,568 @@
+"""The SITL session (``cpf sitl``): stand-ins and companions as OS processes over MAVLink/UDP.
+
+1. Ports and keys: every ``aircraft[].link`` port left ``null`` is given a free UDP port on
+   loopback (never assumed); without ``security.key_file`` a fresh signing key is written
+   to ``DIR/session.key`` (mode 0600), and without ``security.signing_epoch_unix_s`` the
+   wall clock at the start becomes the signing epoch; the mission with all that filled in
+   is written to ``DIR/session_mission.yaml``, and that file is what every child loads (so
+   every coordination link of a session is signed).
+2. Children (``sys.executable -m cpf_guidance ...``, each in its own process group, each
+   killed by the kernel if the session dies, and told ``--exit-with-parent``): one ``cpf vehicle`` hosting every stand-in,
+   started first and waited for (it binds its ports), then one ``cpf companion`` per
+   aircraft. Lockstep by default (``--realtime``: the wall clock). Their stderr goes to
+   ``DIR/logs/<name>.stderr``; their stdout carries one-line JSON reports (progress).
+3. Supervision: a progress line on stderr (simulated time, real-time factor, events); the
+   session ends when the vehicle process finishes (completed, or an aircraft failed), or on
+   Ctrl-C / SIGTERM (INTERRUPTED), a child exiting early (CHILD_DIED), or ``timeout_s`` of
+   wall time (TIMEOUT). A ``kill_companion`` fault: when the vehicle process reports that
+   it has reached the kill's frame (it no longer talks to that companion), the session
+   sends the companion SIGTERM; that exit is expected. Every child is then stopped: SIGTERM to its group, SIGKILL after a
+   grace period; an ``atexit`` hook does the same if anything escapes.
+4. The run folder: the in-process :class:`~cpf_guidance.session.runfolder.TeamLog` is rebuilt from
+   what the processes logged (truth per frame from the vehicle process, AgentStatus per
+   frame and counters and events from each companion) and goes through the same
+   :func:`~cpf_guidance.session.runfolder.summarize` and :func:`write_run_folder` as ``cpf simulate``,
+   with ``transport: "udp"``. Every process's rejects land in ``aircraft[].rejected_by_reason``
+   of the aircraft whose port received them: the guard's and the coordinator's as they are,
+   the coordination link's as ``link_*``, the companion's autopilot link's as
+   ``autopilot_link_*``, the stand-in's as ``vehicle_*``. ``DIR/tlogs/`` holds ``autopilot_<id>.tlog`` (every frame
+   of each autopilot link, both ways, as the stand-in saw it) and ``coord_<id>.tlog`` (each
+   companion's coordination traffic, both ways), stamped with simulated time.
+"""
+
+from __future__ import annotations
+
+import atexit
+import json
+import math
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from cpf_guidance.core.types import seconds
+from cpf_guidance.errors import InputError
+from cpf_guidance.wire.udp import DatagramSocket, find_free_udp_ports
+from cpf_guidance.mission import Mission, parse_mission, standin_boot_us
+from cpf_guidance.session.runfolder import RunOutcome, TeamLog, summarize, write_run_folder
+from cpf_guidance.runtime import alive, spawn, stop
+from cpf_guidance.wire.signing import write_key
+from cpf_guidance.session import records as R
+
+__all__ = [
+    "SessionOptions",
+    "add_companion_result",
+    "assign_ports",
+    "build_team_log",
+    "check_ports",
+    "companion_results",
+    "network_totals",
+    "prepare_session",
+    "run_session",
+]
+
+_LIVE: list[subprocess.Popen] = []
+
+
+def _stop_all_atexit() -> None:
+    for p in _LIVE:
+        stop(p, timeout_s=2.0)
+    _LIVE.clear()
+
+
+atexit.register(_stop_all_atexit)
+
+
+@dataclass(frozen=True)
+class SessionOptions:
+    mission: Mission
+    out: Path
+    model: str | None = None  # default: mission.model.default
+    realtime: bool = False
+    plots: bool = True
+    progress: bool = False
+    timeout_s: float | None = None  # wall-time limit of the whole session
+    gcs: tuple[str, ...] = ()
+    host: str = "127.0.0.1"
+    profile_dir: Path | None = None  # cProfile statistics of every child, for tools/
+    stop_grace_s: float = 5.0
+    start_timeout_s: float = 60.0
+
+
+def secure(mission: Mission, out: Path) -> Mission:
+    """The mission with a signing key (``out/session.key``, fresh, mode 0600, unless the
+    mission names one) and a signing epoch (the wall clock now, unless set)."""
+    sec = mission.security
+    update = {}
+    if sec.key_file is None:
+        key_path = out / "session.key"
+        write_key(key_path)
+        update["key_file"] = str(key_path.resolve())
+    if sec.signing_epoch_unix_s is None:
+        update["signing_epoch_unix_s"] = int(time.time())
+    if not update:
+        return mission
+    data = mission.model_dump(mode="json", by_alias=True)
+    data["security"] = {**data["security"], **update}
+    return parse_mission(data, "session mission")
+
+
+def check_ports(mission: Mission, host: str = "127.0.0.1") -> None:
+    """Every port the mission sets is free now (bound and released at once); InputError
+    naming the port and its mission field if not, before any process starts."""
+    for a in mission.aircraft:
+        for name, where, port in (
+                ("link.autopilot_port", host, a.link.autopilot_port),
+                ("link.coordination_port", a.link.coordination_host, a.link.coordination_port)):
+            if port is None:
+                continue
+            try:
+                DatagramSocket.bind((where, port)).close()
+            except OSError as exc:
+                raise InputError(f"{mission.aircraft_field(a.id, name)}: cannot use UDP port "
+                                 f"{port} on {where}: {exc.strerror or exc} (leave it null and "
+                                 f"cpf sitl picks a free one)") from None
+
+
+def assign_ports(mission: Mission, host: str = "127.0.0.1") -> Mission:
+    """The mission with every unset link port given a free UDP port on ``host``."""
+    need = sum((a.link.autopilot_port is None) + (a.link.coordination_port is None)
+               for a in mission.aircraft)
+    taken = {a.link.autopilot_port for a in mission.aircraft} | {
+        a.link.coordination_port for a in mission.aircraft}
+    free = [p for p in find_free_udp_ports(need + len(taken), host) if p not in taken][:need]
+    data = mission.model_dump(mode="json", by_alias=True)
+    for a in data["aircraft"]:
+        link = a.setdefault("link", {})
+        if link.get("autopilot_port") is None:
+            link["autopilot_port"] = free.pop()
+        if link.get("coordination_port") is None:
+            link["coordination_port"] = free.pop()
+    return parse_mission(data, "session mission")
+
+
+class _Child:
+    """A supervised child process; ``stdout_path``: its stdout goes to that file (a program
+    that writes no JSON report lines), else it is read as JSON lines."""
+
+    def __init__(self, name: str, argv: list[str], logs: Path, batch: bool = False,
+                 cwd: Path | None = None, stdout_path: Path | None = None) -> None:
+        self.name = name
+        self.argv = argv
+        self.stderr_path = logs / f"{name}.stderr"
+        self.proc = spawn(argv, stderr_path=self.stderr_path, batch=batch, cwd=cwd,
+                          stdout_path=stdout_path)
+        _LIVE.append(self.proc)
+        self._buf = b""
+        self.last: dict[str, Any] = {}
+        self.reports: list[dict[str, Any]] = []
+        self.kills: list[dict[str, Any]] = []  # the vehicle's kill_companion reports
+
+    def fileno(self) -> int:
+        assert self.proc.stdout is not None
+        return self.proc.stdout.fileno()
+
+    def read(self) -> None:
+        """Take the JSON lines waiting on the child's stdout (non-blocking)."""
+        if self.proc.stdout is None:
+            return
+        try:
+            chunk = os.read(self.fileno(), 65536)
+        except (BlockingIOError, ValueError, OSError):
+            return
+        if not chunk:
+            return
+        self._buf += chunk
+        *lines, self._buf = self._buf.split(b"\n")
+        for line in lines:
+            try:
+                d = json.loads(line)
+            except ValueError:
+                continue
+            if "kill" in d:
+                self.kills.append(d)
+                continue
+            self.last.update(d)
+            if "ready" in d or "done" in d:
+                self.reports.append(d)
+
+    @property
+    def running(self) -> bool:
+        return alive(self.proc)
+
+    def stderr_tail(self, n: int = 6) -> str:
+        try:
+            lines = self.stderr_path.read_text(errors="replace").strip().splitlines()
+        except OSError:
+            return ""
+        return " | ".join(lines[-n:])
+
+    def stop(self, grace_s: float) -> int:
+        code = stop(self.proc, grace_s)
+        if self.proc in _LIVE:
+            _LIVE.remove(self.proc)
+        return code
+
+
+class _Interrupted(Exception):
+    pass
+
+
+def _raise_interrupted(signum, frame):  # SIGTERM to the session: as Ctrl-C
+    raise _Interrupted(signum)
+
+
+def prepare_session(mission: Mission, out: Path, host: str) -> tuple[Mission, Path]:
+    """The run folder's ``logs/`` and ``tlogs/`` made (stale records removed), and the session
+    mission (ports and key filled in, see the module) written to ``out/session_mission.yaml``;
+    returns (that mission, its path)."""
+    logs, tlogs = out / "logs", out / "tlogs"
+    for d in (out, logs, tlogs):
+        d.mkdir(parents=True, exist_ok=True)
+    for stale in list(logs.glob("*.rec")) + list(logs.glob("*.json")):
+        stale.unlink()
+    mission = secure(assign_ports(mission, host), out)
+    session_mission = out / "session_mission.yaml"
+    session_mission.write_text(yaml.safe_dump(mission.model_dump(mode="json", by_alias=True),
+                                              sort_keys=False))
+    return mission, session_mission
+
+
+def run_session(opts: SessionOptions) -> dict[str, Any]:
+    """Run one SITL session and write its run folder; returns the summary."""
+    out = Path(opts.out)
+    model = opts.model or opts.mission.model.default
+    mission, session_mission = prepare_session(opts.mission, out, opts.host)
+    logs, tlogs = out / "logs", out / "tlogs"
+    wall0 = time.perf_counter()
+    py = [sys.executable, "-m", "cpf_guidance"]
+    vehicle_argv = [*py, "vehicle", str(session_mission), "--model", model,
+                    *(["--realtime", "--wait-companions"] if opts.realtime else ["--lockstep"]),
+                    "--host", opts.host,
+                    "--log-dir", str(logs), "--tlog-dir", str(tlogs), "--report-json",
+                    "--exit-with-parent"]
+    for g in opts.gcs:
+        vehicle_argv += ["--gcs", g]
+    if opts.profile_dir is not None:
+        vehicle_argv += ["--profile", str(Path(opts.profile_dir) / "vehicle.prof")]
+    children: list[_Child] = []
+    killed: dict[str, float] = {}  # companion name → simulated time of its kill
+    outcome, reason = RunOutcome.COMPLETED, ""
+    old_term = signal.signal(signal.SIGTERM, _raise_interrupted)
+    vehicle: _Child | None = None
+    try:
+        try:
+            vehicle = _Child("vehicle", vehicle_argv, logs, batch=not opts.realtime)
+            children.append(vehicle)
+            outcome, reason = _wait_ready(vehicle, opts.start_timeout_s)
+            if outcome is RunOutcome.COMPLETED:
+                for a in mission.aircraft:
+                    argv = [*py, "companion", "--mission", str(session_mission), "--aircraft",
+                            str(a.id), "--autopilot",
+                            f"udpout://{opts.host}:{a.link.autopilot_port}",
+                            "--log-dir", str(logs), "--tlog-dir", str(tlogs),
+                            "--no-autopilot-tlog", "--report-json", "--exit-with-parent"]
+                    if not opts.realtime:
+                        argv.append("--lockstep")
+                    if opts.profile_dir is not None:
+                        argv += ["--profile", str(Path(opts.profile_dir) / f"companion_{a.id}.prof")]
+                    children.append(_Child(f"companion_{a.id}", argv, logs,
+                                           batch=not opts.realtime))
+                outcome, reason = _supervise(vehicle, children, mission, opts, wall0, killed)
+        except (KeyboardInterrupt, _Interrupted):
+            outcome, reason = RunOutcome.INTERRUPTED, "interrupted (Ctrl-C or SIGTERM)"
+        finally:
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # let the clean-up finish
+            try:
+                codes = _stop_children(children, opts.stop_grace_s, frozenset(killed))
+            finally:
+                signal.signal(signal.SIGINT, previous)
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
+    if opts.progress:
+        sys.stderr.write("\n")
+    wall_s = time.perf_counter() - wall0
+    return _write_results(out, mission, model, opts, outcome, reason, wall_s, codes, killed)
+
+
+def _wait_ready(vehicle: _Child, timeout_s: float) -> tuple[RunOutcome, str]:
+    deadline = time.monotonic() + timeout_s
+    while not vehicle.last.get("ready"):
+        if not vehicle.running:
+            vehicle.read()
+            if vehicle.last.get("ready"):
+                break
+            return RunOutcome.CHILD_DIED, (f"vehicle process exited with code "
+                                           f"{vehicle.proc.returncode} before it was ready: "
+                                           f"{vehicle.stderr_tail()}")
+        if time.monotonic() > deadline:
+            return RunOutcome.TIMEOUT, f"vehicle process not ready within {timeout_s:g} s"
+        select.select([vehicle], [], [], 0.1)
+        vehicle.read()
+    return RunOutcome.COMPLETED, ""
+
+
+def _kill_companions(vehicle: _Child, children: list[_Child], killed: dict[str, float]
+                     ) -> None:
+    """The vehicle reached a kill_companion fault's frame: stop that companion (SIGTERM)."""
+    by_name = {c.name: c for c in children}
+    while vehicle.kills:
+        d = vehicle.kills.pop(0)
+        name = f"companion_{d['kill']}"
+        c = by_name.get(name)
+        if c is None or name in killed:
+            continue
+        killed[name] = seconds(int(d.get("t_us", 0)))
+        if c.running:
+            try:
+                os.killpg(c.proc.pid, signal.SIGTERM)
+            except (ProcessLookupError, PermissionError):
+                pass
+
+
+def _supervise(vehicle: _Child, children: list[_Child], mission: Mission,
+               opts: SessionOptions, wall0: float, killed: dict[str, float]
+               ) -> tuple[RunOutcome, str]:
+    duration_s = mission.session.duration_s
+    last_line = 0.0
+    while True:
+        ready, _, _ = select.select([c for c in children if c.proc.stdout is not None], [], [],
+                                    0.1)
+        for c in ready:
+            c.read()
+        _kill_companions(vehicle, children, killed)
+        if "done" in vehicle.last or not vehicle.running:
+            vehicle.read()
+            _kill_companions(vehicle, children, killed)
+            return _vehicle_outcome(vehicle)
+        for c in children:
+            if c is not vehicle and not c.running and c.name not in killed:
+                c.read()
+                return RunOutcome.CHILD_DIED, (f"{c.name} exited with code "
+                                               f"{c.proc.returncode}: {c.stderr_tail()}")
+        now = time.perf_counter()
+        if opts.timeout_s is not None and now - wall0 > opts.timeout_s:
+            return RunOutcome.TIMEOUT, f"session wall-time limit of {opts.timeout_s:g} s"
+        if opts.progress and now - last_line > 0.2:
+            last_line = now
+            _progress(vehicle, children, duration_s)
+
+
+def _vehicle_outcome(vehicle: _Child) -> tuple[RunOutcome, str]:
+    done = vehicle.last.get("done")
+    if done is None:
+        try:
+            vehicle.proc.wait(2.0)
+        except subprocess.TimeoutExpired:
+            pass
+        vehicle.read()
+        done = vehicle.last.get("done")
+    if done is None:
+        return RunOutcome.CHILD_DIED, (f"vehicle process exited with code "
+                                       f"{vehicle.proc.returncode}: {vehicle.stderr_tail()}")
+    return RunOutcome(done), ""
+
+
+def _progress(vehicle: _Child, children: list[_Child], duration_s: float) -> None:
+    t = seconds(int(vehicle.last.get("t_us", 0)))
+    wall = float(vehicle.last.get("wall_s", 0.0))
+    rtf = t / wall if wall > 0 else 0.0
+    events = sum(int(c.last.get("events", 0)) for c in children if c is not vehicle)
+    sys.stderr.write(f"\rsitl: t = {t:7.2f} / {duration_s:g} s  {rtf:6.1f}× real time  "
+                     f"events {events}   ")
+    sys.stderr.flush()
+
+
+def _stop_children(children: Sequence[_Child], grace_s: float,
+                   skip: frozenset[str] = frozenset()) -> dict[str, int]:
+    """SIGTERM once to every child still running (a vehicle that reported its end, and the
+    companions already sent theirs (``skip``, killed by a fault), are left to exit by
+    themselves), then wait; SIGKILL what is left after ``grace_s``. One SIGTERM only: a
+    second one could reach a child in interpreter shutdown, where it would kill it."""
+    for c in children:
+        if c.running and not (c.name == "vehicle" and "done" in c.last) and c.name not in skip:
+            try:
+                os.killpg(c.proc.pid, signal.SIGTERM)
+            except (ProcessLookupError, PermissionError):
+                pass
+    deadline = time.monotonic() + grace_s
+    codes: dict[str, int] = {}
+    for c in children:
+        try:
+            c.proc.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            pass
+        codes[c.name] = c.stop(0.0)  # SIGKILL if still there; reaps the group
+    return codes
+
+
+# --------------------------------------------------------------------------- the run folder
+def _add_rejects(tot, prefix: str, by_reason: dict[str, int]) -> None:
+    """Rejects of one link, counted in an aircraft's totals under ``prefix``."""
+    for k, n in by_reason.items():
+        if n:
+            key = f"{prefix}{k}"
+            tot.rejected_by_reason[key] = tot.rejected_by_reason.get(key, 0) + n
+            tot.messages_rejected += n
+
+
+def add_companion_result(log: TeamLog, aid: int, res: dict[str, Any],
+                         shift_s: float | None = None) -> None:
+    """A companion's result file into aircraft ``aid``'s totals and events, with the rejects
+    of its two links (rejected on the wire, before the coordinator saw them). ``shift_s``
+    moves its times (its autopilot's clock) to session time: the events and the autopilot
+    lost/back instants; None when the two clocks are one."""
+    tot = R.totals_from_json(res["totals"])
+    extra = dict(res.get("extra", {}))
+    events = R.events_from_json(res["events"])
+    if shift_s is not None:
+        for k in ("autopilot_lost_s", "autopilot_back_s"):
+            extra[k] = [t + shift_s for t in extra.get(k, [])]
+        events = [replace(e, t_s=e.t_s + shift_s) for e in events]
+    tot.extra.update(extra)
+    log.totals[aid] = tot
+    log.events[aid] = events
+    _add_rejects(tot, "link_", res.get("coordination_link", {}).get("rejects", {}))
+    _add_rejects(tot, "autopilot_link_", res.get("autopilot_link", {}).get("rejects", {}))
+
+
+def build_team_log(mission: Mission, logs: Path) -> tuple[TeamLog, dict[str, Any]]:
+    """The TeamLog of a session from its processes' logs, and what was missing.
+
+    Every reject of every process lands in the aircraft's totals (see the module)."""
+    log = TeamLog(mission)
+    missing: dict[str, Any] = {}
+    vres = R.read_json(logs / "vehicle.json") or {}
+    for a in mission.aircraft:
+        aid = a.id
+        truth_path = logs / f"truth_{aid}.rec"
+        statuses: dict[int, Any] = {}
+        try:
+            _, srows = R.read_records(logs / f"status_{aid}.rec")
+            for row in srows:
+                statuses[int(row[0])] = R.status_from_row(row)
+        except (OSError, ValueError) as exc:
+            missing[f"status_{aid}"] = f"no status records ({exc.__class__.__name__})"
+        try:
+            header, rows = R.read_records(truth_path)
+        except (OSError, ValueError) as exc:
+            missing[f"truth_{aid}"] = f"no truth records ({exc.__class__.__name__})"
+        else:
+            cols = header["columns"][2:]
+            for row in rows:
+                t_us = int(row[0])
+                truth = {c: float(v) for c, v in zip(cols, row[2:], strict=True)}
+                log.add(aid, seconds(t_us), truth, statuses.get(t_us), float(row[1]))
+        res = R.read_json(logs / f"companion_{aid}.json")
+        if res is None:
+            missing[f"companion_{aid}"] = "no result (process killed?)"
+        else:
+            if res.get("final") is False:  # the status it rewrites every few seconds
+                t_s = seconds(max(int(res.get("t_us", 0)) - standin_boot_us(mission, aid), 0))
+                missing[f"companion_{aid}"] = (f"no final result (process killed?): its last "
+                                               f"status, from t = {t_s:.2f} s, is used")
+            add_companion_result(log, aid, res)
+        _add_rejects(log.totals[aid], "vehicle_",
+                     vres.get("aircraft", {}).get(str(aid), {}).get("rejects", {}))
+    return log, missing
+
+
+def _kernel_drops(companions: dict[str, Any], vres: dict[str, Any]) -> int | None:
+    """Datagrams the kernel dropped on any socket of the session (full receive buffers);
+    None if unknown. Zero means every datagram sent on loopback was received."""
+    counts = [c[link].get("kernel_drops") for c in companions.values()
+              for link in ("coordination_link", "autopilot_link")]
+    counts += [a.get("kernel_drops") for a in vres.get("aircraft", {}).values()]
+    return None if not counts or any(n is None for n in counts) else sum(counts)
+
+
+def _recovery(companions: dict[str, Any], vres: dict[str, Any]) -> dict[str, Any]:
+    """What the lockstep recovery did (cpf_guidance/wire/lockstep.py, "Recovery"): frame
+    datagrams sent again by the stand-ins, coordination messages sent again on request,
+    those given up on, and what the test hook lost (none outside tests)."""
+    links = [c["coordination_link"] for c in companions.values()]
+    drops = dict(vres.get("test_drops", {}))
+    for c in companions.values():
+        drops.update(c["companion"].get("test_drops", {}))
+    return {"retransmissions": sum(a.get("retransmissions", 0)
+                                   for a in vres.get("aircraft", {}).values()),
+            "coordination_resent": sum(c.get("resent", 0) for c in links),
+            "coordination_unrecovered": sum(c.get("unrecovered", 0) for c in links),
+            "test_drops": dict(sorted(drops.items()))}
+
+
+def companion_results(mission: Mission, logs: Path) -> dict[str, Any]:
+    """aircraft id (str) → what its companion reported at its end (companion_<id>.json):
+    how it stopped, its state, its counters and its two links' counters."""
+    out = {}
+    for a in mission.aircraft:
+        r = R.read_json(logs / f"companion_{a.id}.json")
+        if r is not None:
+            out[str(a.id)] = {k: r[k] for k in ("stopped_by", "state", "companion",
+                                                 "autopilot_link", "coordination_link")}
+    return out
+
+
+def network_totals(companions: dict[str, Any]) -> dict[str, int]:
+    """Coordination messages sent, lost (silenced ones counted as both) and duplicated."""
+    links = [c["coordination_link"] for c in companions.values()]
+    return {"sent": sum(c.get("sent", 0) + c.get("silenced", 0) for c in links),
+            "lost": sum(c.get("lost", 0) + c.get("silenced", 0) for c in links),
+            "duplicated": sum(c.get("duplicated", 0) for c in links)}
+
+
+def _write_results(out: Path, mission: Mission, model: str, opts: SessionOptions,
+                   outcome: RunOutcome, reason: str, wall_s: float,
+                   codes: dict[str, int], killed: dict[str, float]) -> dict[str, Any]:
+    from cpf_guidance.session.inprocess import clock_outcome
+
+    logs = out / "logs"
+    log, missing = build_team_log(mission, logs)
+    vres = R.read_json(logs / "vehicle.json") or {}
+    if outcome is RunOutcome.COMPLETED and vres.get("outcome") not in (None, "completed"):
+        outcome = RunOutcome(vres["outcome"])
+    if not reason:
+        reason = vres.get("reason", "")
+    if outcome is RunOutcome.COMPLETED:
+        outcome, reason = clock_outcome(log)
+    companions = companion_results(mission, logs)
+    loop = float(vres.get("loop_wall_s", 0.0))
+    frames = int(vres.get("frames", 0))
+    sim_s = frames * mission.frame_us / 1e6
+    session = {
+        "lockstep": not opts.realtime,
+        "loop_wall_s": loop,
+        "loop_real_time_factor": sim_s / loop if loop > 0 else math.nan,
+        "frames": frames,
+        "phases_s": vres.get("phases_s", {}),
+        "exit_codes": codes,
+        "ports": {str(a.id): {"autopilot": a.link.autopilot_port,
+                              "coordination": a.link.coordination_port}
+                  for a in mission.aircraft},
+        "tlogs": sorted(p.name for p in (out / "tlogs").glob("*.tlog")),
+        "missing": missing,
+        "vehicle": vres.get("aircraft", {}),
+        "companions": companions,
+        "late_coordination": sum(c["coordination_link"].get("late", 0)
+                                 for c in companions.values()),
+        "killed": {k.removeprefix("companion_"): t for k, t in killed.items()},
+        "signed": {"coordination": all(c["coordination_link"].get("signed", False)
+                                       for c in companions.values()),
+                   "autopilot_link": mission.security.sign_autopilot_link},
+        "kernel_drops": _kernel_drops(companions, vres),
+        **_recovery(companions, vres),
+    }
+    network = network_totals(companions)
+    summary = summarize(log, model=model, transport="udp", wall_s=wall_s, outcome=outcome,
+                        reason=reason, extra={"road": "autopilot", "network": network,
+                                              "session": session})
+    write_run_folder(out, log, summary, plots=opts.plots)
+    return summary

@@ -1,0 +1,715 @@
+"""The autopilot stand-ins' process (``cpf vehicle``): simulated aircraft behind MAVLink/UDP.
+
+One process hosts the stand-ins of the aircraft it is given (default: all of the mission),
+each a :class:`~cpf_guidance.standin.aircraft.StandIn` (vehicle, autopilot estimation errors,
+ArduPlane-like endpoint) with its own UDP socket on ``aircraft[].link.autopilot_port`` and
+its own system id (the aircraft id). Vehicles come from
+:data:`~cpf_guidance.session.inprocess.VEHICLE_FACTORIES` (unicycle, JSBSim), whatever they are.
+
+Who is talked to, per aircraft:
+- the companion: the address its messages (system id = the aircraft id, any component but
+  the autopilot's) come from; only its commands are obeyed (the endpoint's rule). The
+  address is pinned: in lockstep by the companion's START datagram, for the whole session;
+  in real time by the first datagram, until it has been silent for ``relearn_s`` (a
+  restarted companion). The companion's identity from any other address is counted
+  (``wrong_address``) and dropped. With ``security.sign_autopilot_link`` the link is signed
+  and unsigned, wrongly signed or replayed frames are rejected by the codec;
+- mirrors: fixed outputs given with ``--gcs URL`` (like ArduPilot's ``--out``/SERIALn UDP
+  client), and any other peer that sends this port a HEARTBEAT (like ArduPilot answering a
+  GCS). They get the same datagrams as the companion; what they send is counted, never
+  obeyed, and never changes a lockstep run.
+
+Lockstep (:mod:`cpf_guidance.wire.lockstep`): wait for every companion's START, hand each
+start-up batch to its endpoint at t = 0, then per frame: telemetry out, wait for every ack,
+apply the commands, log, advance. A frame is simulated time t_k here (logs, faults, tlogs);
+towards a companion it is named by the stand-in's own clock, t_k plus its boot time
+(``aircraft[].standin.boot_s``, 0 by default): its time_boot_ms, what the companion acks
+and what a tick carries, never the companion's guidance clock. Real time: at each frame tick of the wall clock, apply
+what arrived since the last tick (holding the last command, so the 3 s lapse to loiter
+works as on ArduPlane), send replies and the telemetry due, advance the physics to the next
+tick, sleep until it.
+
+In a real-time session the clock starts once every companion has sent something
+(``--wait-companions``); alone, ``cpf vehicle --realtime`` starts at once, as an autopilot.
+A companion whose first datagram shows the other lockstep setting (a lockstep stand-in's
+companion without acks, a real-time one's with them) ends the run at once, on both sides
+(outcome ``lockstep_mismatch``, :mod:`cpf_guidance.wire.lockstep`). The process watches the
+one that started it only with ``exit_with_parent`` (``cpf sitl`` asks it).
+
+The mission's fault timeline (:class:`~cpf_guidance.mission.faults.FaultTimeline`), exactly as the
+in-process autopilot road flies it (:mod:`cpf_guidance.wire.lockstep` has the protocol):
+- a pilot: ``leave_guided`` switches an aircraft's mode at the first frame at or after its
+  time, before its telemetry;
+- ``kill_companion``: from that frame on the companion is sent nothing and waited for no
+  more; the stand-in flies on without commands (loiter 3 s later); the kill is reported on
+  stdout (``{"kill": id}``) for the session, which stops the process;
+- ``autopilot_link_cut``: for the span the companion's traffic is dropped both ways; in
+  lockstep it gets a ``CPF_LOCKSTEP_TICK`` per frame instead of telemetry, and its ack
+  (with nothing else) is still waited for.
+Mirrors (a GCS) still get every aircraft's telemetry.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import select
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from cpf_guidance.core.rejects import RejectReason
+from cpf_guidance.core.types import seconds
+from cpf_guidance.errors import InputError
+from cpf_guidance.mission.faults import FaultTimeline
+from cpf_guidance.wire import cpfmav
+from cpf_guidance.standin.endpoint import PlaneMode
+from cpf_guidance.wire.codec import LinkCodec
+from cpf_guidance.wire.drops import Datagram, DropPlan, drop_plan_from_env
+from cpf_guidance.wire.lockstep import (
+    LOCKSTEP_SENT_ID,
+    RCVBUF_BYTES,
+    RESEND,
+    START,
+    Retry,
+    is_lockstep_ack,
+    lockstep_sent,
+    lockstep_tick,
+    mismatch_text,
+)
+from cpf_guidance.wire.udp import (
+    Address,
+    DatagramSocket,
+    TlogWriter,
+    find_free_udp_ports,
+    parse_url,
+)
+from cpf_guidance.mission import Mission
+from cpf_guidance.session.runfolder import RunOutcome
+from cpf_guidance.runtime import JsonLines, ParentWatch, StopSignals
+from cpf_guidance.wire.signing import read_key, signing_config
+from cpf_guidance.standin.aircraft import StandIn, build_standin
+
+__all__ = ["VehicleOptions", "VehicleWorld", "run_vehicle"]
+
+_OUTCOMES = {o.value: o for o in RunOutcome}
+_MAX_LEARNED_PEERS = 4
+#: Where a lockstep frame's wall time goes (vehicle.json ``phases_s``).
+PHASES = ("telemetry_encode", "send", "wait_companions", "commands", "log_advance")
+
+
+class LinkState(enum.Enum):
+    """An aircraft's companion link at a frame (the mission's fault timeline)."""
+
+    LIVE = "live"
+    CUT = "cut"  # autopilot_link_cut: nothing either way (lockstep: ticks and acks only)
+    KILLED = "killed"  # kill_companion: nothing, no wait, from then on
+
+
+@dataclass(frozen=True)
+class VehicleOptions:
+    mission: Mission
+    model: str
+    aircraft: tuple[int, ...] = ()  # empty: all
+    lockstep: bool = True
+    host: str = "127.0.0.1"
+    gcs: tuple[str, ...] = ()  # udpout URLs every aircraft also streams to
+    log_dir: Path | None = None
+    tlog_dir: Path | None = None
+    report_json: bool = False
+    start_timeout_s: float = 60.0
+    lockstep_timeout_s: float = 10.0
+    wait_for_companions: bool = False  # real time: start the clock once each has spoken
+    relearn_s: float = 2.0  # real time: a new companion address after this much silence
+    exit_with_parent: bool = False  # stop when the process that started this one exits
+
+
+@dataclass
+class Hosted:
+    """One aircraft of the world: its stand-in and its MAVLink face."""
+
+    aid: int
+    standin: StandIn
+    sock: DatagramSocket
+    codec: LinkCodec
+    mirrors: list[Address]
+    tlog: TlogWriter | None = None
+    companion: Address | None = None
+    inbound: list = field(default_factory=list)  # companion messages not yet applied
+    replies: list = field(default_factory=list)  # to send ahead of the next telemetry
+    started: bool = False
+    acked_us: int = -1
+    from_others: Counter = field(default_factory=Counter)
+    start_retries: int = 0
+    stale_acks: int = 0
+    state: LinkState = LinkState.LIVE
+    companion_heard: float = 0.0  # monotonic time of the companion's last datagram
+    wrong_address: int = 0  # the companion's identity from another address
+    before_start: int = 0  # lockstep: the companion's identity before its START
+    dropped_faults: int = 0  # companion messages dropped by a cut link or after a kill
+    ticks: int = 0
+    killed_at_us: int | None = None
+    # lockstep recovery (cpf_guidance.wire.lockstep, "Recovery")
+    frame: tuple[list, bytes, Datagram] | None = None  # this frame's datagram to the companion
+    retry: Retry | None = None  # when to send it again, the ack still missing
+    retransmissions: int = 0
+    duplicate_answers: int = 0  # copies of an answer already taken (dropped)
+    announced: dict[int, int] = field(default_factory=dict)  # sender → count passed on
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def rejects_by_reason(self) -> dict[str, int]:
+        """What this stand-in's link refused, by reason: the codec's rejects, other
+        systems' messages (heartbeats aside: a GCS saying hello is streamed to), the
+        companion's identity from a wrong address or before its start."""
+        others = sum(n for k, n in self.from_others.items() if k != "HEARTBEAT")
+        return self.codec.counters.rejects_by_reason(
+            ((RejectReason.NOT_COMPANION, others), (RejectReason.WRONG_ADDRESS, self.wrong_address),
+             (RejectReason.BEFORE_START, self.before_start)))
+
+
+class VehicleWorld:
+    """The stand-ins of one ``cpf vehicle`` process (see the module docstring)."""
+
+    def __init__(self, opts: VehicleOptions) -> None:
+        from cpf_guidance.session.inprocess import VEHICLE_FACTORIES
+
+        m = opts.mission
+        self.opts = opts
+        ids = tuple(sorted(opts.aircraft or m.ids))
+        unknown = sorted(set(ids) - set(m.ids))
+        if unknown:
+            raise InputError(f"--aircraft {', '.join(map(str, unknown))}: no aircraft with "
+                             f"that id in the mission (its aircraft: "
+                             f"{', '.join(map(str, m.ids))})")
+        missing = [i for i in ids if m.aircraft_by_id(i).link.autopilot_port is None]
+        if missing:
+            free = find_free_udp_ports(len(missing), opts.host)
+            sets = " ".join(f"--set '{m.aircraft_field(i, 'link.autopilot_port')}={p}'"
+                            for i, p in zip(missing, free))
+            raise InputError(f"aircraft {', '.join(map(str, missing))}: link.autopilot_port is "
+                             f"null in the mission: set it there or with {sets} (free now); "
+                             f"cpf sitl picks free ports by itself")
+        sub = m if ids == tuple(sorted(m.ids)) else m.model_copy(
+            update={"aircraft": [a for a in m.aircraft if a.id in ids]})
+        vehicles = VEHICLE_FACTORIES[opts.model](sub)
+        mirrors = [parse_url(u) for u in opts.gcs]
+        for u in mirrors:
+            if u.scheme.value != "udpout":
+                raise InputError(f"--gcs {u}: a GCS output is a udpout URL")
+        self.frame_us = m.frame_us
+        self.n_frames = round(m.session.duration_s * 1_000_000 / self.frame_us)
+        sec = m.security
+        self.signing_epoch = sec.signing_epoch_unix_s
+        self._wall0 = time.monotonic()
+        wall0_unix_us = time.time_ns() // 1000
+        key = None
+        if sec.sign_autopilot_link:
+            if sec.key_file is None:
+                raise ValueError("security.sign_autopilot_link needs security.key_file")
+            key = read_key(sec.key_file)
+        self.hosted: dict[int, Hosted] = {}
+        for aid in ids:
+            port = m.aircraft_by_id(aid).link.autopilot_port
+            try:
+                sock = DatagramSocket.bind((opts.host, port), rcvbuf=RCVBUF_BYTES)
+            except OSError as exc:
+                for h in self.hosted.values():
+                    h.sock.close()
+                raise InputError(f"{m.aircraft_field(aid, 'link.autopilot_port')}: cannot listen "
+                                 f"on UDP {opts.host}:{port}: {exc.strerror or exc}") from None
+            tlog = TlogWriter(opts.tlog_dir / f"autopilot_{aid}.tlog") if opts.tlog_dir else None
+            signing = None if key is None else signing_config(
+                key, self.signing_epoch, lockstep=opts.lockstep, now_unix_us=wall0_unix_us)
+            self.hosted[aid] = Hosted(aid, build_standin(m, aid, vehicles[aid]), sock,
+                                      LinkCodec(aid, 1, signing), [u.address for u in mirrors],
+                                      tlog)
+        self.timeline = FaultTimeline(m)
+        self.drops: DropPlan | None = drop_plan_from_env() if opts.lockstep else None  # tests
+        # receiver → sender → coordination messages sent so far (from the senders' acks)
+        self.link_counts: dict[int, dict[int, int]] = {}
+        self._kills: list[tuple[int, int]] = []  # (aircraft, t_us) not reported yet
+        self.truth_rec: dict = {}
+        self.frames_done = 0
+        self.outcome, self.reason = RunOutcome.COMPLETED, ""
+        self.mismatched: set[int] = set()  # aircraft whose companion's lockstep is not ours
+        self.loop_wall_s = 0.0
+        self.phases_s = [0.0] * len(PHASES)  # lockstep: wall time per phase of the frames
+        self.overruns = 0
+
+    # ------------------------------------------------------------------ I/O
+    def _encode(self, h: Hosted, t_us: int, replies: list, telemetry: list, log: bool = True
+                ) -> tuple[bytes, bytes]:
+        """(datagram for the companion: replies then telemetry, datagram for the mirrors:
+        telemetry only; ArduPilot answers a command on the link it came from only)."""
+        enc = h.codec.encode
+        rep = [enc(m) for m in replies]
+        tel = [enc(m) for m in telemetry]
+        if log and h.tlog is not None:
+            for f in rep:
+                h.tlog.write(t_us, f)
+            for f in tel:
+                h.tlog.write(t_us, f)
+        tel_bytes = b"".join(tel)
+        return b"".join(rep) + tel_bytes, tel_bytes
+
+    def _transmit(self, h: Hosted, datagrams: tuple[bytes, bytes]) -> None:
+        to_companion, to_mirrors = datagrams
+        if h.companion is not None and to_companion:
+            self._to_companion(h, to_companion)
+        if to_mirrors:
+            for addr in h.mirrors:
+                h.sock.sendto(to_mirrors, addr)
+
+    def _to_companion(self, h: Hosted, data: bytes) -> None:
+        assert h.companion is not None
+        if self.drops is not None and h.frame is not None and self.drops.drop(h.frame[2], h.aid):
+            return  # lost on its way (the test hook)
+        h.sock.sendto(data, h.companion)
+
+    def _resend_frame(self, h: Hosted) -> None:
+        """The frame's datagram to a companion whose ack is late, again: the same bytes, or
+        on a signed link the same messages signed anew (not logged again)."""
+        if h.frame is None or h.companion is None:
+            return
+        msgs, data, _ = h.frame
+        if h.codec.signing is not None:
+            data = b"".join(h.codec.encode(m) for m in msgs)
+        h.retransmissions += 1
+        self._to_companion(h, data)
+
+    def _link_counts(self, h: Hosted) -> list:
+        """CPF_LOCKSTEP_SENT for ``h``'s companion: each neighbour's count of coordination
+        messages sent to it that changed since its last frame datagram."""
+        counts = self.link_counts.get(h.aid)
+        if not counts:
+            return []
+        out = []
+        for sender, n in sorted(counts.items()):
+            if h.announced.get(sender) != n:
+                h.announced[sender] = n
+                out.append(lockstep_sent(sender, h.aid, n, h.aid))
+        return out
+
+    def _take_counts(self, h: Hosted, body: list) -> list:
+        """The answer's commands, its CPF_LOCKSTEP_SENT (its own links only) taken out."""
+        if not any(m.get_msgId() == LOCKSTEP_SENT_ID for m in body):
+            return body
+        for m in body:
+            if (m.get_msgId() == LOCKSTEP_SENT_ID and m.sender == h.aid
+                    and m.receiver in self.hosted and m.receiver != h.aid):
+                self.link_counts.setdefault(int(m.receiver), {})[h.aid] = int(m.count)
+        return [m for m in body if m.get_msgId() != LOCKSTEP_SENT_ID]
+
+    def _receive(self, h: Hosted, t_us: int) -> None:
+        """Sort what waits on ``h``'s socket: companion messages, acks, other peers.
+
+        Lockstep works per datagram: one that ends with a START ack is the start-up batch
+        (taken once; a retry is dropped), one that ends with the ack of the current frame
+        holds that frame's commands (and its links' coordination counts); a copy of an
+        answer already taken (this frame's or the last one's) is dropped and not logged
+        again, one with another stale ack is dropped. A datagram without a lockstep ack (a
+        companion that is not in lockstep) is taken as it comes.
+        """
+        aid = h.aid
+        lockstep = self.opts.lockstep
+        tlog = h.tlog
+        while (item := h.sock.recv()) is not None:
+            data, addr = item
+            msgs = h.codec.decode_datagram(data).messages
+            if tlog is not None and not (lockstep and self._is_copy(h, msgs, addr, t_us)):
+                for m in msgs:
+                    tlog.write(max(t_us, 0), bytes(m.get_msgbuf()))
+            mine = []
+            for m in msgs:
+                if m.get_srcSystem() != aid or m.get_srcComponent() == 1:
+                    h.from_others[m.get_type()] += 1
+                    if (m.get_msgId() == cpfmav.MAVLINK_MSG_ID_HEARTBEAT and addr not in h.mirrors
+                            and addr != h.companion and len(h.mirrors) < _MAX_LEARNED_PEERS):
+                        h.mirrors.append(addr)  # a GCS said hello: stream to it too
+                    continue
+                mine.append(m)
+            if not mine:
+                continue
+            last = mine[-1]
+            if self._mismatch(h, addr, mine):
+                continue
+            if addr != h.companion:
+                if h.companion is not None and (
+                        lockstep or time.monotonic() - h.companion_heard < self.opts.relearn_s):
+                    h.wrong_address += len(mine)  # a forger (or a second companion)
+                    continue
+                if lockstep and not (is_lockstep_ack(last) and last.flags & START):
+                    h.before_start += len(mine)
+                    continue
+                h.companion = addr
+            h.companion_heard = time.monotonic()
+            if not is_lockstep_ack(last):
+                h.inbound.extend(mine)
+                continue
+            body = mine[:-1]
+            if not lockstep:
+                h.inbound.extend(m for m in body if not is_lockstep_ack(m))
+            elif last.flags & START:
+                if h.started:
+                    h.start_retries += 1
+                else:
+                    h.started = True
+                    h.inbound.extend(body)
+            elif last.time_usec == h.standin.autopilot_us(t_us) and h.acked_us != t_us:
+                h.acked_us = t_us  # the ack names the frame by the stand-in's own clock
+                h.inbound.extend(self._take_counts(h, body))
+            elif self._is_copy(h, mine, addr, t_us):
+                h.duplicate_answers += 1
+            else:
+                h.stale_acks += 1
+
+    def _is_copy(self, h: Hosted, msgs, addr: Address, t_us: int) -> bool:
+        """A datagram from the companion repeating what was taken already: a START once
+        started, the answer of this frame once acknowledged or of the frame before."""
+        if not msgs or addr != h.companion or not is_lockstep_ack(msgs[-1]):
+            return False
+        last = msgs[-1]
+        if last.flags & START:
+            return h.started
+        ap = h.standin.autopilot_us
+        return (last.time_usec == ap(t_us) and h.acked_us == t_us) or (
+            t_us >= self.frame_us and last.time_usec == ap(t_us - self.frame_us))
+
+    def _mismatch(self, h: Hosted, addr: Address, mine: list) -> bool:
+        """True (the run ends: outcome LOCKSTEP_MISMATCH) if the companion's datagram is of
+        the other lockstep kind: in lockstep, one without any CPF_LOCKSTEP_ACK before the
+        START; in real time, one with an ack. The companion is told (a STATUSTEXT, see
+        :mod:`cpf_guidance.wire.lockstep`) and stderr says it."""
+        lockstep = self.opts.lockstep
+        acked = any(is_lockstep_ack(m) for m in mine)
+        wrong = (not acked and not h.started) if lockstep else acked
+        if not wrong:
+            return False
+        h.sock.sendto(h.codec.encode(mismatch_text(lockstep)), addr)
+        if h.aid not in self.mismatched:
+            self.mismatched.add(h.aid)
+            fix = ("start it with --lockstep, or run cpf vehicle --realtime" if lockstep else
+                   "start it without --lockstep, or run cpf vehicle --lockstep")
+            why = ("this vehicle runs in lockstep, the companion at {} does not (its "
+                   "datagrams carry no CPF_LOCKSTEP_ACK)" if lockstep else
+                   "this vehicle runs in real time, the companion at {} is in lockstep (it "
+                   "sends CPF_LOCKSTEP_ACK)").format(f"{addr[0]}:{addr[1]}")
+            print(f"cpf vehicle: aircraft {h.aid}: lockstep mismatch: {why}: {fix}",
+                  file=sys.stderr, flush=True)
+        self.outcome = RunOutcome.LOCKSTEP_MISMATCH
+        self.reason = f"aircraft {sorted(self.mismatched)}: the companion's lockstep is not " \
+                      f"the vehicle's ({'lockstep' if lockstep else 'real time'})"
+        return True
+
+    def _wait(self, signals: StopSignals, done, timeout_s: float, t_us: int,
+              what: str, waited: list[Hosted] | None = None, resend: bool = False) -> bool:
+        """Receive until ``done()``; False (outcome set) on a signal, orphaning or timeout.
+        ``resend``: the frame's datagram goes again to each companion whose ack is late,
+        on its :attr:`Hosted.retry` schedule."""
+        parent = ParentWatch(self.opts.exit_with_parent)
+        now = time.monotonic()
+        deadline = now + timeout_s
+        socks = list(self.hosted.values()) if waited is None else waited
+        every = list(self.hosted.values())
+        if resend:
+            for h in socks:
+                h.retry = RESEND.start(now)
+        while not done():
+            now = time.monotonic()
+            left = deadline - now
+            if left <= 0:
+                late = [h.aid for h in socks if not self._is_done(h, t_us)]
+                self.outcome = RunOutcome.TIMEOUT
+                self.reason = f"aircraft {late}: no {what} within {timeout_s:g} s"
+                return False
+            wait_s = min(left, 0.25)
+            if resend:
+                late = [h for h in socks if not self._is_done(h, t_us)]
+                for h in late:
+                    if h.retry is not None and h.retry.fire(now):
+                        self._resend_frame(h)
+                wait_s = min([wait_s, *(h.retry.due_s - now for h in late if h.retry)])
+            ready, _, _ = select.select([*every, signals], [], [], max(wait_s, 0.0))
+            if signals.stopped or parent.orphaned():
+                self.outcome = RunOutcome.INTERRUPTED
+                self.reason = "stopped by a signal" if signals.stopped else "parent died"
+                return False
+            for h in ready:
+                if h is not signals:
+                    self._receive(h, t_us)
+            if self.mismatched:
+                return False
+        return True
+
+    @staticmethod
+    def _is_done(h: Hosted, t_us: int) -> bool:
+        return h.started if t_us < 0 else h.acked_us == t_us
+
+    # ------------------------------------------------------------------ per frame
+    def _pilot(self, t_us: int, report: JsonLines | None = None) -> None:
+        """The mission's faults at this frame: a pilot's mode switch (``leave_guided``),
+        each companion link's state (cut, killed), the signing clocks."""
+        for change in self.timeline.modes_at(t_us):
+            h = self.hosted.get(change.aircraft)
+            if h is not None:
+                h.standin.set_mode(PlaneMode[change.mode], t_us)
+        tl = self.timeline
+        sign_t = t_us if self.signing_epoch is not None else int(
+            (time.monotonic() - self._wall0) * 1e6)
+        for h in self.hosted.values():
+            h.codec.advance_signing_clock(sign_t)
+            if h.state is LinkState.KILLED:
+                continue
+            if tl.killed(h.aid, t_us):
+                h.state, h.killed_at_us = LinkState.KILLED, t_us
+                self._kills.append((h.aid, t_us))
+            else:
+                h.state = LinkState.CUT if tl.link_cut(h.aid, t_us) else LinkState.LIVE
+
+    def _report_kills(self, report: JsonLines | None) -> None:
+        """Tell the session of the companions killed (it stops them). In lockstep after the
+        barrier of the kill's frame: every companion then holds every coordination message
+        the killed one sent, and none will ask it for one again."""
+        if report is not None:
+            for aid, t_us in self._kills:
+                report.now(kill=aid, t_us=t_us)
+        self._kills.clear()
+
+    def _frame_datagrams(self, h: Hosted, t_us: int, telemetry: list | None = None
+                         ) -> tuple[bytes, bytes]:
+        """(to the companion, to the mirrors) for frame ``t_us``: its neighbours' changed
+        coordination counts (lockstep), replies, then telemetry; a cut link gets the owed
+        replies and a tick instead; a killed companion nothing."""
+        if telemetry is None:  # always drawn: the streams' schedule goes on
+            telemetry = h.standin.telemetry(t_us)
+        if h.state is LinkState.LIVE:
+            head = [*self._link_counts(h), *h.replies]
+            out = self._encode(h, t_us, head, telemetry)
+            h.frame = ([*head, *telemetry], out[0], Datagram.TELEMETRY)
+            return out
+        _, to_mirrors = self._encode(h, t_us, [], telemetry, log=False)
+        if h.state is LinkState.CUT and self.opts.lockstep:
+            h.ticks += 1
+            tick = lockstep_tick(h.standin.autopilot_us(t_us), h.aid)
+            body = [*self._link_counts(h), *h.replies, tick]
+            to_companion, _ = self._encode(h, t_us, body, [])
+            h.frame = (body, to_companion, Datagram.TICK)
+            return to_companion, to_mirrors
+        h.frame = None
+        return b"", to_mirrors
+
+    def _apply(self, h: Hosted, t_us: int) -> None:
+        """The companion's commands of frame ``t_us`` (none while cut or killed); the
+        replies wait for the next frame's datagram (dropped while cut or killed)."""
+        if h.state is LinkState.LIVE:
+            h.replies = h.standin.command(t_us, h.inbound)
+        else:
+            h.dropped_faults += len(h.inbound)
+            h.standin.command(t_us, [])
+            h.replies = []
+        h.inbound = []
+
+    def _log_and_advance(self, t_us: int) -> bool:
+        """Log every aircraft's frame, advance them; False (outcome set) if one failed."""
+        failed = None
+        for h in self.hosted.values():
+            self._record(h, t_us)
+        for h in self.hosted.values():
+            h.standin.advance(self.frame_us)
+            why = h.standin.vehicle.outcome()
+            if why is not None and failed is None:
+                failed = (h.aid, why)
+        self.frames_done += 1
+        if failed is not None:
+            self.outcome = _OUTCOMES.get(failed[1], RunOutcome.NUMERICAL_FAILURE)
+            self.reason = (f"aircraft {failed[0]}: {failed[1]} at t = "
+                           f"{seconds(t_us + self.frame_us):.2f} s")
+            return False
+        return True
+
+    def _record(self, h: Hosted, t_us: int) -> None:
+        if self.opts.log_dir is None:
+            return
+        truth = h.standin.vehicle.truth()
+        rec = self.truth_rec.get(h.aid)
+        if rec is None:
+            from cpf_guidance.session.records import RecordWriter
+            rec = self.truth_rec[h.aid] = RecordWriter(
+                self.opts.log_dir / f"truth_{h.aid}.rec", ["t_us", "altitude_cmd_m", *truth],
+                {"aircraft": h.aid})
+        cmd = h.standin.last_command
+        alt = cmd.altitude_m if cmd is not None else math.nan
+        rec.write([float(t_us), alt, *(truth.get(c, math.nan) for c in rec.columns[2:])])
+
+    # ------------------------------------------------------------------ loops
+    def run_lockstep(self, signals: StopSignals, report: JsonLines | None) -> None:
+        hosted = list(self.hosted.values())
+        if not self._wait(signals, lambda: all(h.started for h in hosted),
+                          self.opts.start_timeout_s, -1, "companion start (CPF_LOCKSTEP_ACK)"):
+            return
+        for h in hosted:  # the start-up batches, at t = 0 (as the in-process road does)
+            h.replies = h.standin.command(0, h.inbound)
+            h.inbound = []
+        wall0 = time.perf_counter()
+        frame = self.frame_us
+        try:
+            T = self.phases_s
+            for k in range(self.n_frames):
+                p0 = time.perf_counter()
+                t_us = k * frame
+                self._pilot(t_us, report)
+                # every datagram first, then the sends back to back: a send wakes a
+                # companion, which may take this core; the others should be on their way
+                out = [self._frame_datagrams(h, t_us) for h in hosted]
+                p1 = time.perf_counter()
+                for h, datagrams in zip(hosted, out):
+                    self._transmit(h, datagrams)
+                    h.replies = []
+                p2 = time.perf_counter()
+                waited = [h for h in hosted if h.state is not LinkState.KILLED]
+                if not self._wait(signals, lambda t=t_us, w=waited: all(h.acked_us == t
+                                                                        for h in w),
+                                  self.opts.lockstep_timeout_s, t_us,
+                                  f"lockstep ack for t = {seconds(t_us):g} s", waited,
+                                  resend=True):
+                    return
+                if self._kills:
+                    self._report_kills(report)
+                p3 = time.perf_counter()
+                for h in hosted:
+                    self._apply(h, t_us)
+                p4 = time.perf_counter()
+                if not self._log_and_advance(t_us):
+                    return
+                p5 = time.perf_counter()
+                T[0] += p1 - p0
+                T[1] += p2 - p1
+                T[2] += p3 - p2
+                T[3] += p4 - p3
+                T[4] += p5 - p4
+                if report is not None:
+                    report.maybe(frame=k + 1, t_us=t_us + frame,
+                                 wall_s=time.perf_counter() - wall0)
+        finally:
+            self.loop_wall_s = time.perf_counter() - wall0
+
+    def run_realtime(self, signals: StopSignals, report: JsonLines | None) -> None:
+        hosted = list(self.hosted.values())
+        parent = ParentWatch(self.opts.exit_with_parent)
+        frame = self.frame_us
+        if self.opts.wait_for_companions and not self._wait(
+                signals, lambda: all(h.companion is not None for h in hosted),
+                self.opts.start_timeout_s, -1, "message from the companion"):
+            return
+        wall0 = time.perf_counter()
+        try:
+            for k in range(self.n_frames):
+                t_us = k * frame
+                self._pilot(t_us, report)
+                if self._kills:
+                    self._report_kills(report)
+                for h in hosted:
+                    self._receive(h, t_us)
+                    if self.mismatched:
+                        return
+                    telemetry = h.standin.telemetry(t_us)
+                    self._apply(h, t_us)  # what arrived since; replies go out at once
+                    self._transmit(h, self._frame_datagrams(h, t_us, telemetry))
+                    h.replies = []
+                if not self._log_and_advance(t_us):
+                    return
+                if report is not None:
+                    report.maybe(frame=k + 1, t_us=t_us + frame,
+                                 wall_s=time.perf_counter() - wall0)
+                tick = wall0 + seconds(t_us + frame)
+                while True:
+                    left = tick - time.perf_counter()
+                    if left <= 0:
+                        if left < -seconds(frame):
+                            self.overruns += 1
+                        break
+                    ready, _, _ = select.select([*hosted, signals], [], [], left)
+                    if signals.stopped or parent.orphaned():
+                        self.outcome = RunOutcome.INTERRUPTED
+                        self.reason = "stopped by a signal" if signals.stopped else "parent died"
+                        return
+                    for h in ready:
+                        if h is not signals:
+                            self._receive(h, t_us + frame)
+                    if self.mismatched:
+                        return
+        finally:
+            self.loop_wall_s = time.perf_counter() - wall0
+
+    # ------------------------------------------------------------------ results
+    def result(self) -> dict:
+        out = {
+            "outcome": self.outcome.value, "reason": self.reason, "model": self.opts.model,
+            "lockstep": self.opts.lockstep, "frames": self.frames_done,
+            "frames_planned": self.n_frames, "frame_us": self.frame_us,
+            "loop_wall_s": self.loop_wall_s, "overruns": self.overruns, "aircraft": {},
+            "phases_s": dict(zip(PHASES, self.phases_s)),
+            "test_drops": self.drops.report() if self.drops is not None else {},
+        }
+        for h in self.hosted.values():
+            c = h.standin.endpoint.counters
+            out["aircraft"][str(h.aid)] = {
+                "port": h.sock.local_address[1],
+                "mode": h.standin.mode.name,
+                "mirrors": [list(a) for a in h.mirrors],
+                "attitude_targets": c.attitude_targets,
+                "ignored_outside_guided": c.ignored_outside_guided,
+                "commands": {f"{cmd}:{int(res)}": n for (cmd, res), n in sorted(c.commands.items())},
+                "ignored_sender": dict(c.ignored_sender), "unhandled": dict(c.unhandled),
+                "from_others": dict(h.from_others), "start_retries": h.start_retries,
+                "stale_acks": h.stale_acks, "retransmissions": h.retransmissions,
+                "duplicate_answers": h.duplicate_answers,
+                "link_rejects": h.codec.counters.rejects_by_reason(),
+                "rejects": h.rejects_by_reason(), "wrong_address": h.wrong_address,
+                "dropped_by_faults": h.dropped_faults, "ticks": h.ticks,
+                "killed_at_s": None if h.killed_at_us is None else seconds(h.killed_at_us),
+                "signed": h.codec.signing is not None,
+                "kernel_drops": h.sock.kernel_drops(), "rcvbuf_bytes": h.sock.rcvbuf_bytes,
+            }
+        return out
+
+    def close(self) -> None:
+        for r in self.truth_rec.values():
+            r.close()
+        for h in self.hosted.values():
+            if h.tlog is not None:
+                h.tlog.close()
+            h.sock.close()
+
+
+def run_vehicle(opts: VehicleOptions) -> int:
+    """Run the world until its duration, a failure or a signal; write ``vehicle.json``.
+    Returns the exit status: 0 completed, 2 a lockstep mismatch (the two commands' options
+    disagree), 1 any other early end."""
+    from cpf_guidance.session.records import write_json
+
+    world = VehicleWorld(opts)  # bad input raises here, before any signal handler is set
+    signals = StopSignals()
+    report = JsonLines() if opts.report_json else None
+    try:
+        ports = {h.aid: h.sock.local_address[1] for h in world.hosted.values()}
+        if report is not None:
+            report.now(ready=True, ports=ports)
+        if opts.lockstep:
+            world.run_lockstep(signals, report)
+        else:
+            world.run_realtime(signals, report)
+    finally:
+        if opts.log_dir is not None:
+            write_json(opts.log_dir / "vehicle.json", world.result())
+        world.close()
+    if report is not None:
+        report.now(done=world.outcome.value, frames=world.frames_done)
+    if world.outcome is RunOutcome.COMPLETED:
+        return 0
+    return 2 if world.outcome is RunOutcome.LOCKSTEP_MISMATCH else 1
+

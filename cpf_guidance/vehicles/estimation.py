@@ -1,0 +1,127 @@
+"""What the guidance sees: the true state passed through seeded estimation errors.
+
+The aircraft's navigation solution is modelled as truth plus zero-mean Gaussian noise
+(position, velocity, attitude, airspeed), a constant position bias, and a pure delay (a
+buffer of past estimates). The errors are drawn from the aircraft's own stream of the mission
+seed, one draw per guidance frame, so runs are reproducible and aircraft independent. The same
+estimator serves the unicycle model, the in-process JSBSim team and the SITL stand-in (which
+sends the noisy state as its telemetry, as a real autopilot sends its EKF's).
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from cpf_guidance.core.types import VehicleEstimate
+from cpf_guidance.core.geodesy import tangent_plane
+
+__all__ = ["NoiseSpec", "Estimator", "TelemetryEstimator", "noise_from_mission"]
+
+
+@dataclass(frozen=True, slots=True)
+class NoiseSpec:
+    position_m: float = 0.0
+    velocity_mps: float = 0.0
+    attitude_rad: float = 0.0
+    airspeed_mps: float = 0.0
+    bias_n_m: float = 0.0
+    bias_e_m: float = 0.0
+    delay_s: float = 0.0
+
+    @property
+    def zero(self) -> bool:
+        return not (self.position_m or self.velocity_mps or self.attitude_rad
+                    or self.airspeed_mps or self.bias_n_m or self.bias_e_m or self.delay_s)
+
+
+class DelayLine:
+    """A pure delay of whole guidance frames: each call takes this frame's value and returns
+    the one ``frames`` calls ago (the oldest held while the line fills)."""
+
+    def __init__(self, delay_s: float, frame_s: float) -> None:
+        self.frames = int(round(delay_s / frame_s)) if frame_s > 0 else 0
+        self._buf: collections.deque = collections.deque()
+
+    def __call__(self, value):
+        self._buf.append(value)
+        if len(self._buf) > self.frames + 1:
+            self._buf.popleft()
+        return self._buf[0]
+
+
+def _noisy_motion(s: NoiseSpec, truth, n) -> dict:
+    """Velocity, roll and airspeed of one frame's estimate: ``truth`` plus the errors of the
+    draw ``n``, six standard normals in the order both estimators share (north, east, v_n,
+    v_e, roll, airspeed; the first two move the position, each estimator in its own way)."""
+    return dict(
+        vn_mps=truth.vn_mps + s.velocity_mps * n[2],
+        ve_mps=truth.ve_mps + s.velocity_mps * n[3],
+        roll_rad=truth.roll_rad + s.attitude_rad * n[4],
+        airspeed_mps=max(truth.airspeed_mps + s.airspeed_mps * n[5], 0.0),
+    )
+
+
+class Estimator:
+    """Truth → estimate, one call per guidance frame."""
+
+    def __init__(self, spec: NoiseSpec, rng: np.random.Generator, frame_s: float) -> None:
+        self.spec = spec
+        self.rng = rng
+        self._delay = DelayLine(spec.delay_s, frame_s)
+
+    def __call__(self, truth: VehicleEstimate) -> VehicleEstimate:
+        s = self.spec
+        if s.zero:
+            return truth
+        n = self.rng.standard_normal(6)
+        est = replace(
+            truth,
+            north_m=truth.north_m + s.bias_n_m + s.position_m * n[0],
+            east_m=truth.east_m + s.bias_e_m + s.position_m * n[1],
+            **_noisy_motion(s, truth, n),
+        )
+        # a delayed solution keeps the current time stamp (the guidance cannot tell)
+        return replace(self._delay(est), t_s=truth.t_s) if self._delay.frames else est
+
+
+class TelemetryEstimator:
+    """The same errors applied to the full state an autopilot reports (a
+    :class:`~cpf_guidance.wire.telemetry.TelemetryInput`), before it is quantized into
+    MAVLink: position noise and bias move north/east and, through the mission's map, lat/lon.
+    One draw of six normals per call, like :class:`Estimator`, and the same velocity, roll
+    and airspeed errors; the position error is added as one offset (bias plus noise) to
+    north/east, whose sum rounds differently from :class:`Estimator`'s, so the two are not
+    merged: either way round would change the flights' last bits."""
+
+    def __init__(self, spec: NoiseSpec, rng: np.random.Generator, frame_s: float,
+                 origin_lat_deg: float, origin_lon_deg: float, origin_alt_m: float) -> None:
+        self.spec = spec
+        self.rng = rng
+        self.origin = (origin_lat_deg, origin_lon_deg, origin_alt_m)
+        self._delay = DelayLine(spec.delay_s, frame_s)
+
+    def __call__(self, truth):
+        s = self.spec
+        if s.zero:
+            return truth
+        n = self.rng.standard_normal(6).tolist()  # Python floats: the same values, faster
+        dn = s.bias_n_m + s.position_m * n[0]
+        de = s.bias_e_m + s.position_m * n[1]
+        north, east = truth.north_m + dn, truth.east_m + de
+        lat, lon, _ = tangent_plane(*self.origin).local_to_geodetic(north, east, 0.0)
+        est = replace(
+            truth, north_m=north, east_m=east, lat_deg=lat, lon_deg=lon,
+            **_noisy_motion(s, truth, n),
+        )
+        return replace(self._delay(est), t_us=truth.t_us) if self._delay.frames else est
+
+
+def noise_from_mission(noise) -> NoiseSpec:
+    """The mission's ``environment.noise`` section as a :class:`NoiseSpec` (SI units)."""
+    return NoiseSpec(noise.position_m, noise.velocity_mps, math.radians(noise.attitude_deg),
+                     noise.airspeed_mps, noise.position_bias_m[0], noise.position_bias_m[1],
+                     noise.delay_s)

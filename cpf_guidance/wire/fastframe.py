@@ -1,0 +1,127 @@
+"""Unsigned MAVLink 2 frames packed and unpacked with precomputed plans, byte for byte as pymavlink.
+
+pymavlink's generated ``MAVLink_message._pack`` and ``MAVLink.decode`` rebuild the same
+things for every frame (a header object, bytearray copies, a CRC object, the field order
+of the message type); in a lockstep SITL that is a good part of a frame's cost. Here:
+
+- :func:`pack_unsigned` takes the payload from the message class's own generated ``pack``
+  (so field order, arrays, extensions and char fields are pymavlink's), and builds the
+  header, the trailing-zero truncation and the CRC-16/MCRF4XX (with CRC_EXTRA) itself;
+- :func:`unpack_unsigned` checks the CRC, unpacks the payload with the class's precompiled
+  ``struct`` and a per-type plan of the field order, and builds the message object the way
+  ``MAVLink.decode`` does (``_msgbuf``, ``_payload``, ``_crc``, ``_header``).
+
+Both produce exactly what pymavlink produces (a test compares them message type by message
+type, field by field and byte by byte). Signed frames, MAVLink 1 frames and a pymavlink
+without ``fastcrc`` take pymavlink's own road (:data:`AVAILABLE` is False then).
+"""
+
+from __future__ import annotations
+
+import struct
+
+from cpf_guidance.wire import cpfmav
+
+__all__ = ["AVAILABLE", "FrameError", "pack_unsigned", "unpack_unsigned"]
+
+_crc16 = cpfmav.mcrf4xx
+AVAILABLE = _crc16 is not None and float(cpfmav.WIRE_PROTOCOL_VERSION) == 2.0
+_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+_Header = cpfmav.MAVLink_header
+
+
+class FrameError(Exception):
+    """A frame that pymavlink would refuse: bad CRC (``crc`` True) or anything else."""
+
+    def __init__(self, crc: bool) -> None:
+        super().__init__("bad CRC" if crc else "malformed")
+        self.crc = crc
+
+
+def _capture(mav, crc_extra, payload, force_mavlink1=False):
+    return payload
+
+
+def pack_unsigned(msg: cpfmav.MAVLink_message, seq: int, src_system: int,
+                  src_component: int) -> bytes:
+    """The unsigned MAVLink 2 frame of ``msg``, as ``msg.pack(mav)`` with those header values
+    would give; the message's ``_header``, ``_payload``, ``_msgbuf`` and ``_crc`` are set as
+    pymavlink sets them."""
+    cls = type(msg)
+    msg._pack = _capture  # the class's generated pack() hands over its payload
+    try:
+        payload = cls.pack(msg, None)
+    finally:
+        del msg._pack
+    body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 truncation, at least 1 byte
+    mid = cls.id  # not msg.id: some messages have a field called id
+    n = len(body)
+    header = _HEADER.pack(253, n, 0, 0, seq, src_system, src_component, mid & 0xFFFF, mid >> 16)
+    crc = _crc16(bytes((cls.crc_extra,)), _crc16(body, _crc16(header[1:], 0xFFFF)))
+    frame = header + body + _CRC.pack(crc)
+    msg._header = _Header(mid, 0, 0, n, seq, src_system, src_component)
+    msg._payload = body
+    msg._msgbuf = bytearray(frame)
+    msg._crc = crc
+    return frame
+
+
+class _Plan:
+    __slots__ = ("arrays", "cls", "crc_extra", "orders", "size", "unpacker")
+
+    def __init__(self, cls) -> None:
+        self.cls = cls
+        self.unpacker = cls.unpacker
+        self.size = cls.unpacker.size
+        self.crc_extra = bytes((cls.crc_extra,))
+        lens = cls.lengths
+        if sum(lens) == len(lens):
+            self.orders = tuple(cls.orders)
+            self.arrays = None
+        else:
+            self.orders = None
+            self.arrays = tuple((sum(lens[:o]), lens[o]) for o in cls.orders)
+
+
+_PLANS: dict[int, _Plan] = {}
+
+
+def unpack_unsigned(frame: bytes, msgid: int) -> cpfmav.MAVLink_message:
+    """The message of an unsigned MAVLink 2 frame of a known ``msgid`` (delimited already:
+    its length agrees with its header). Raises :class:`FrameError` where pymavlink's
+    ``decode`` raises."""
+    plan = _PLANS.get(msgid)
+    if plan is None:
+        plan = _PLANS[msgid] = _Plan(cpfmav.mavlink_map[msgid])
+    crc = frame[-2] | (frame[-1] << 8)
+    if _crc16(plan.crc_extra, _crc16(frame[1:-2], 0xFFFF)) != crc:
+        raise FrameError(True)
+    mbuf = frame[10:-2]
+    if len(mbuf) < plan.size:
+        mbuf = mbuf + bytes(plan.size - len(mbuf))
+    elif len(mbuf) > plan.size:
+        mbuf = mbuf[:plan.size]
+    try:
+        t = plan.unpacker.unpack(mbuf)
+    except struct.error:
+        raise FrameError(False) from None
+    if plan.orders is not None:
+        tlist = [t[o] for o in plan.orders]
+    else:
+        tlist = []
+        for tip, n in plan.arrays:
+            f = t[tip]
+            tlist.append(f if n == 1 or isinstance(f, bytes) else list(t[tip:tip + n]))
+    for i, elem in enumerate(tlist):
+        if isinstance(elem, bytes):
+            tlist[i] = elem.rstrip(b"\x00")
+    try:
+        m = plan.cls(*tlist)
+    except Exception:  # noqa: BLE001 - as pymavlink: refuse, never raise further
+        raise FrameError(False) from None
+    m._msgbuf = bytearray(frame)
+    m._payload = m._msgbuf[6:-2]  # sic: pymavlink's offset for MAVLink 2 too
+    m._crc = crc
+    m._header = _Header(msgid, frame[2], frame[3], frame[1], frame[4], frame[5], frame[6])
+    return m
