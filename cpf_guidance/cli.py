@@ -150,7 +150,8 @@ def _finish(args: argparse.Namespace, summary: dict) -> int:
     if not args.quiet:
         _print_summary(summary)
         print(f"  run folder: {args.out}")
-    return EXIT_OK if summary["outcome"] == "completed" else EXIT_RUN_FAILED
+    from cpf_guidance.session.runfolder import RunOutcome
+    return EXIT_OK if RunOutcome.of(summary) is RunOutcome.COMPLETED else EXIT_RUN_FAILED
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:

@@ -44,6 +44,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cpf_guidance.campaign.expand import RUN_FORMAT, CampaignPlan, RunSpec
+from cpf_guidance.session.runfolder import RunOutcome
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -177,7 +178,7 @@ def _failure_of(result: dict[str, Any]) -> dict[str, Any] | None:
         return {"status": RunStatus.ERROR.value, "reason": f"{e['type']}: {e['message']}",
                 "traceback": e.get("traceback", "")}
     s = result.get("summary") or {}
-    if s.get("outcome") != "completed":
+    if RunOutcome.of(s) is not RunOutcome.COMPLETED:
         why = s.get("outcome", "?")
         return {"status": RunStatus.FAILED.value, "outcome": why,
                 "reason": f"{why}: {s.get('reason', '')}".rstrip(": ")}
@@ -230,8 +231,8 @@ def read_run(folder: Path) -> RunState:
     failure = _read_json(folder / "failed.json")
     info = _read_json(folder / "run.json")
     if isinstance(summary, dict):
-        status = RunStatus.COMPLETED if summary.get("outcome") == "completed" else \
-            RunStatus.FAILED
+        status = (RunStatus.COMPLETED if RunOutcome.of(summary) is RunOutcome.COMPLETED
+                  else RunStatus.FAILED)
         if status is RunStatus.FAILED and not failure:
             failure = {"status": "failed", "reason": f"{summary.get('outcome')}: "
                                                      f"{summary.get('reason', '')}"}

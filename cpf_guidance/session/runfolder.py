@@ -64,6 +64,15 @@ class RunOutcome(enum.Enum):
     def ok(self) -> bool:
         return self is RunOutcome.COMPLETED
 
+    @classmethod
+    def of(cls, summary: Mapping[str, Any]) -> RunOutcome | None:
+        """The outcome a summary (or a process's result) records; None when it has none
+        this version knows (a folder from elsewhere, a broken file)."""
+        try:
+            return cls(summary.get("outcome"))
+        except ValueError:
+            return None
+
 
 @dataclass
 class AircraftTotals:

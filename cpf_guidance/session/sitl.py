@@ -527,8 +527,9 @@ def _write_results(out: Path, mission: Mission, model: str, opts: SessionOptions
     logs = out / "logs"
     log, missing = build_team_log(mission, logs)
     vres = R.read_json(logs / "vehicle.json") or {}
-    if outcome is RunOutcome.COMPLETED and vres.get("outcome") not in (None, "completed"):
-        outcome = RunOutcome(vres["outcome"])
+    reported = RunOutcome.of(vres)
+    if outcome is RunOutcome.COMPLETED and reported not in (None, RunOutcome.COMPLETED):
+        outcome = reported
     if not reason:
         reason = vres.get("reason", "")
     if outcome is RunOutcome.COMPLETED:
