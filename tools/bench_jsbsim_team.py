@@ -38,7 +38,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cpf_guidance.mission import Mission, default_mission_path, load_mission  # noqa: E402
+from cpf_guidance.mission import (  # noqa: E402
+    Mission, default_mission_path, load_mission, mission_with,
+)
 from cpf_guidance.vehicles.jsbsim_team import make_jsbsim_team  # noqa: E402
 from cpf_guidance.session.inprocess import run_inprocess  # noqa: E402
 
@@ -58,8 +60,8 @@ def team_mission(n: int, seconds: float) -> Mission:
     coord = base.coordination.model_dump(mode="python")
     coord["topology"] = "chain"
     session = {"duration_s": seconds, "lockstep": True}
-    return base.with_overrides(name=f"bench_{n}", aircraft=aircraft, coordination=coord,
-                               session=session)
+    return mission_with(base, name=f"bench_{n}", aircraft=aircraft, coordination=coord,
+                        session=session)
 
 
 def run_simulate(mission: Mission) -> float:

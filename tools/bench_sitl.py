@@ -59,6 +59,7 @@ sys.path.insert(1, str(ROOT / "tools"))
 from cpf_guidance.mission import (
     apply_overrides,
     default_mission_path,
+    mission_with,
     parse_mission,
     read_mission_data,
 )
@@ -98,8 +99,8 @@ def team_of(data: dict, n: int) -> dict:
 
 def bench(mission, model: str, repeat: int) -> dict:
     sitl_loop, sitl_total, inp_loop, inp_total, phases = [], [], [], [], []
-    two_frames = mission.with_overrides(session={**mission.session.model_dump(),
-                                                "duration_s": 2.0 / mission.guidance.rate_hz})
+    two_frames = mission_with(mission, session={**mission.session.model_dump(),
+                                         "duration_s": 2.0 / mission.guidance.rate_hz})
     dur = mission.session.duration_s
     run_inprocess(two_frames, model, None, plots=False, road="autopilot")  # imports, caches
     for _ in range(repeat):
@@ -176,8 +177,8 @@ def _inproc_loop_s(mission, model: str, road: str) -> float:
         raise RuntimeError(f"simulate {mission.name}: {s['outcome']}: {s['reason']}")
     if "loop_wall_s" in s:
         return float(s["loop_wall_s"])
-    two = mission.with_overrides(session={**mission.session.model_dump(),
-                                          "duration_s": 2.0 / mission.guidance.rate_hz})
+    two = mission_with(mission, session={**mission.session.model_dump(),
+                                      "duration_s": 2.0 / mission.guidance.rate_hz})
     t0 = time.perf_counter()
     run_inprocess(two, model, None, plots=False, road=road)
     return float(s["wall_s"]) - (time.perf_counter() - t0)
@@ -244,7 +245,7 @@ def targets(args) -> int:
     phases = []
     sim = [sys.executable, "-m", "cpf_guidance", "simulate", str(fig3), "--model", "unicycle",
            "--quiet"]
-    run_inprocess(m3.with_overrides(session={**m3.session.model_dump(), "duration_s": 0.1}),
+    run_inprocess(mission_with(m3, session={**m3.session.model_dump(), "duration_s": 0.1}),
                   model, None, plots=False)  # imports, caches
     for r in range(args.repeat):
         print(f"  repeat {r + 1}/{args.repeat}", file=sys.stderr)

@@ -22,7 +22,8 @@ from typing import Annotated, Any, Literal, Union
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from cpf_guidance.mission import ConfigError, Problem, _suggest, read_yaml_mapping
+from cpf_guidance.mission import ConfigError, Problem, read_yaml_mapping
+from cpf_guidance.mission.problems import format_loc, schema_problems
 
 __all__ = ["CampaignSpec", "CampaignFile", "CampaignError", "Draw", "RandomDraws",
            "Repetitions", "TeamSpec", "Outputs", "load_campaign", "parse_campaign",
@@ -212,65 +213,17 @@ class CampaignFile:
 
 
 # --------------------------------------------------------------------------- validation
-def _loc(loc: tuple[Any, ...]) -> str:
-    """``grid[coordination.beta]``: a key of set, grid or random.parameters in brackets."""
-    out = ""
-    prev: Any = None
-    for k, part in enumerate(loc):
-        s = str(part)
-        keyed = k > 0 and prev in ("set", "grid", "parameters") and (
-            k < 2 or loc[k - 2] != "parameters")
-        if isinstance(part, int) or keyed or "." in s or "[" in s:
-            out += f"[{s}]"
-        else:
-            out += ("." if out else "") + s
-        prev = part
-    return out or "(top level)"
+#: the mappings whose keys are mission paths or names, written in brackets in a field
+_KEYED = ("set", "grid", "parameters")
 
 
-_UNION_TAGS = ("list[any]", "dict[str,dict[str,any]]", "tuple[float, float]", "int",
-               "RandomDraws", "Repetitions", "TeamSpec", "Draw", "Outputs")
-
-
-def _model_at(loc: tuple[Any, ...]) -> type[BaseModel] | None:
-    model: Any = CampaignSpec
-    for part in loc:
-        if not (isinstance(model, type) and issubclass(model, BaseModel)):
-            return None
-        if part in model.model_fields:
-            import typing
-            ann = model.model_fields[part].annotation
-            model = next((a for a in (ann, *typing.get_args(ann))
-                          if isinstance(a, type) and issubclass(a, BaseModel)), None)
-            if model is None and part == "parameters":
-                model = Draw
-        elif model is RandomDraws or model is Draw:
-            continue
-    return model if isinstance(model, type) and issubclass(model, BaseModel) else None
-
-
-def _problems_from(err: ValidationError) -> list[Problem]:
+def _problems_from(err: ValidationError, data: Any) -> list[Problem]:
     out: list[Problem] = []
-    for e in err.errors():
-        loc = tuple(p for p in e["loc"] if not (isinstance(p, str) and (
-            p in _UNION_TAGS or p.startswith(("function-", "literal[", "union[", "list[",
-                                             "dict[", "tuple[", "constrained-")))))
-        msg = e["msg"].removeprefix("Value error, ")
-        if e["type"] == "extra_forbidden":
-            key = str(loc[-1])
-            model = _model_at(loc[:-1])
-            if model is Draw or (len(loc) >= 3 and loc[0] == "random" and
-                                 loc[1] == "parameters"):
-                allowed = list(Draw.model_fields)
-            else:
-                allowed = list(model.model_fields) if model else []
-            msg = f"unknown key {key!r}{_suggest(key, allowed)}".replace(
-                " (units are part of the key name)", "")
-        elif e["type"] == "missing":
-            msg = "required field is missing"
-        elif e["type"] == "string_pattern_mismatch" and loc == ("name",):
+    for sp in schema_problems(err, CampaignSpec, data, units_hint=False):
+        msg = sp.reason
+        if sp.kind == "string_pattern_mismatch" and sp.loc == ("name",):
             msg = "letters, digits and _ . - only, starting with a letter or digit"
-        p = Problem(_loc(loc), msg)
+        p = Problem(format_loc(sp.loc, _KEYED), msg)
         if p not in out:
             out.append(p)
     # a grid entry that is neither a list nor a mapping gives one problem per union member
@@ -373,7 +326,7 @@ def parse_campaign(data: Any, source: str = "campaign") -> CampaignSpec:
     try:
         spec = CampaignSpec.model_validate(data)
     except ValidationError as err:
-        raise CampaignError(_problems_from(err), source) from None
+        raise CampaignError(_problems_from(err, data), source) from None
     problems = _semantic_problems(spec)
     if problems:
         raise CampaignError(problems, source)

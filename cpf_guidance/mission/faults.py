@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cpf_guidance.mission import Mission
+from cpf_guidance.mission.schema import Mission
 from cpf_guidance.seeding import rng as seeded_rng
 
 __all__ = ["FaultTimeline", "LinkFaults", "ModeChange", "NetworkFaults", "network_faults"]

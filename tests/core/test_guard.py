@@ -170,10 +170,10 @@ def test_a_flight_far_past_the_planned_duration_keeps_coordinating():
     """The default mission flown for 700 s on unicycles: θ passes 13 km (the old guard capped
     it at 11.4 km from the 180 s plan and refused every message from about 9 minutes on);
     every message is accepted, events keep flowing to the end, the formation holds."""
-    from cpf_guidance.mission import load_mission
+    from cpf_guidance.mission import load_mission, mission_with
     from cpf_guidance.session.inprocess import run_inprocess
     m = load_mission("mission_configs/default.yaml")
-    m = m.with_overrides(session={**m.session.model_dump(), "duration_s": 700.0})
+    m = mission_with(m, session={**m.session.model_dump(), "duration_s": 700.0})
     s, log = run_inprocess(m, model="unicycle", plots=False)
     assert s["outcome"] == "completed"
     assert s["totals"]["messages_rejected"] == 0

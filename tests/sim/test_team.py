@@ -15,7 +15,7 @@ import pytest
 
 from cpf_guidance.cli import main
 from cpf_guidance.core.types import AutopilotCommand
-from cpf_guidance.mission import load_mission
+from cpf_guidance.mission import load_mission, mission_with
 from cpf_guidance.vehicles.jsbsim_team import make_jsbsim_team, make_jsbsim_vehicle
 from cpf_guidance.session.inprocess import run_inprocess
 
@@ -86,7 +86,7 @@ def test_same_seed_same_run_different_seed_different_turbulence():
     for aid in m.ids:
         assert la.rows[aid] == lb.rows[aid]
         assert la.events[aid] == lb.events[aid]
-    c, lc = run_inprocess(m.with_overrides(seed=m.seed + 1), plots=False)
+    c, lc = run_inprocess(mission_with(m, seed=m.seed + 1), plots=False)
     for aid in m.ids:
         assert not np.array_equal(la.column(aid, "wind_d_mps"), lc.column(aid, "wind_d_mps"))
         assert not np.array_equal(la.column(aid, "north_m"), lc.column(aid, "north_m"))
@@ -215,7 +215,7 @@ def test_a_full_size_c172p_team_flies_with_the_same_inner_loops():
     """mission_configs/c172p_team.yaml, 60 s: JSBSim's c172p behind the project's inner-loop
     system; no crash, the formation closes from 300 m to under 30 m of θ spread, and the
     airspeed commands stay inside the c172p's 33-58 m/s."""
-    from cpf_guidance.mission import load_mission
+    from cpf_guidance.mission import load_mission, mission_with
     from cpf_guidance.session.inprocess import run_inprocess
     import numpy as np
     m = load_mission("mission_configs/c172p_team.yaml", ["session.duration_s=60"])
