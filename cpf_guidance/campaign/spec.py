@@ -23,7 +23,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from cpf_guidance.mission import ConfigError, Problem, read_yaml_mapping
-from cpf_guidance.mission.problems import format_loc, schema_problems
+from cpf_guidance.problems import format_loc, schema_problems
 
 __all__ = ["CampaignSpec", "CampaignFile", "CampaignError", "Draw", "RandomDraws",
            "Repetitions", "TeamSpec", "Outputs", "load_campaign", "parse_campaign",

@@ -12,9 +12,10 @@ types, values out of range, a disconnected topology, a formation offset inside a
 rates that do not divide the clock. :class:`MissionError` carries the list; ``cpf check``
 prints it.
 
-One concept a module: :mod:`.schema` (the file's pydantic models), :mod:`.problems` (the
-problems and errors, pydantic's errors read), :mod:`.checks` (the checks that span fields),
-:mod:`.build` (path, topology, airframe limits, agent parameters, stand-in clocks),
+One concept a module: :mod:`.schema` (the file's pydantic models), :mod:`.errors` (the
+mission's error; its problems are :mod:`cpf_guidance.problems`), :mod:`.checks` (the
+checks that span fields), :mod:`.build` (path, topology, airframe limits, agent
+parameters, stand-in clocks),
 :mod:`.overrides` (``--set`` and the campaign's axes), :mod:`.load` (files to missions),
 :mod:`.faults` (the fault timeline and the link fault model). This module only gathers
 their public names.
@@ -42,7 +43,8 @@ from cpf_guidance.mission.load import (
     resolve_paths,
 )
 from cpf_guidance.mission.overrides import apply_overrides, set_path
-from cpf_guidance.mission.problems import ConfigError, MissionError, Problem, suggest_key
+from cpf_guidance.mission.errors import MissionError
+from cpf_guidance.problems import ConfigError, Problem, suggest_key
 from cpf_guidance.mission.schema import Mission
 
 __all__ = [

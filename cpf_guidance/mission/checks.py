@@ -2,7 +2,7 @@
 buildable and every formation offset outside its turns, airframes known and their overrides
 valid, a connected topology, rates that divide the clock, links and faults that name real
 aircraft, and the speed assignment inside every aircraft's airspeed envelope in the
-mission's wind. Each finding is a :class:`~cpf_guidance.mission.problems.Problem` naming
+mission's wind. Each finding is a :class:`~cpf_guidance.problems.Problem` naming
 the field.
 """
 
@@ -20,7 +20,7 @@ from cpf_guidance.mission.build import (
     airframe_defaults, airframe_limits, airframe_spec, known_airframe, mission_graph,
     reference_path,
 )
-from cpf_guidance.mission.problems import Problem
+from cpf_guidance.problems import Problem
 from cpf_guidance.mission.schema import Mission
 from cpf_guidance.wire.signing import KeyFileError, read_key
 

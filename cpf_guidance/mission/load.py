@@ -19,9 +19,8 @@ from pydantic import ValidationError
 
 from cpf_guidance.mission.checks import semantic_problems
 from cpf_guidance.mission.overrides import apply_overrides
-from cpf_guidance.mission.problems import (
-    ConfigError, MissionError, Problem, format_loc, schema_problems,
-)
+from cpf_guidance.mission.errors import MissionError
+from cpf_guidance.problems import ConfigError, Problem, format_loc, schema_problems
 from cpf_guidance.mission.schema import Mission
 from cpf_guidance.resources import mission_configs_root
 

@@ -15,7 +15,8 @@ from typing import Any
 
 import yaml
 
-from cpf_guidance.mission.problems import MissionError, Problem
+from cpf_guidance.mission.errors import MissionError
+from cpf_guidance.problems import Problem
 
 __all__ = ["set_path", "apply_overrides"]
 

@@ -34,13 +34,15 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import yaml
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, create_model
 
+from cpf_guidance.problems import SchemaProblem, format_loc, schema_problems
 from cpf_guidance.resources import aircraft_root
 
 __all__ = [
@@ -131,17 +133,10 @@ class InnerLoopGains:
     rudder_max: float
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            if not math.isfinite(getattr(self, f.name)):
-                raise ValueError(f"gains.{f.name} must be finite")
         if not self.pitch_min_rad < 0.0 < self.pitch_max_rad:
             raise ValueError("gains: need pitch_min_deg < 0 < pitch_max_deg")
         if not 0.0 <= self.throttle_min < self.throttle_max <= 1.0:
             raise ValueError("gains: need 0 <= throttle_min < throttle_max <= 1")
-        for name in ("roll_rate_max_rad_s", "pitch_rate_max_rad_s", "yaw_washout_tau_s",
-                     "aileron_max", "elevator_max", "rudder_max"):
-            if getattr(self, name) <= 0.0:
-                raise ValueError(f"gains.{name} must be > 0")
 
 
 @dataclass(frozen=True, slots=True)
@@ -165,14 +160,6 @@ class EnvelopeLimits:
     pitch_max_rad: float
     airspeed_never_exceed_mps: float
     altitude_max_m: float | None = None
-
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if v is None and f.name in _OPTIONAL:
-                continue
-            if not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f"envelope.{f.name} must be finite and > 0")
 
 
 @dataclass(frozen=True, slots=True)
@@ -213,14 +200,6 @@ class AirframeSpec:
             raise ValueError(f"{where}: jsbsim model and source go together")
         if self.jsbsim_model is not None and (self.gains is None or self.envelope is None):
             raise ValueError(f"{where}: a JSBSim airframe needs 'gains' and 'envelope'")
-        for name in ("bank_limit_rad", "airspeed_min_mps", "airspeed_cruise_mps",
-                     "airspeed_max_mps", "stall_speed_mps", "climb_rate_max_mps",
-                     "sink_rate_max_mps"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f"{where}: {name} must be finite and > 0, got {v}")
-        if self.bank_limit_rad >= math.radians(85.0):
-            raise ValueError(f"{where}: bank_limit_deg must be < 85")
         if not (self.airspeed_min_mps <= self.airspeed_cruise_mps <= self.airspeed_max_mps):
             raise ValueError(f"{where}: need airspeed_min <= airspeed_cruise <= airspeed_max")
         if self.stall_speed_mps > self.airspeed_min_mps:
@@ -245,8 +224,8 @@ class AirframeSpec:
         Raises
         ------
         ValueError
-            On an unknown key (named in the message), a non-numeric value, or values that
-            break the spec's consistency checks.
+            On an unknown key (named in the message), a value the file could not hold, or
+            values that break the spec's consistency checks.
         """
         flat: dict[str, Any] = {}
         for key, value in overrides.items():
@@ -254,10 +233,11 @@ class AirframeSpec:
                 if not isinstance(value, Mapping):
                     raise ValueError(f"airframe override '{key}' must be a mapping")
                 for sub, v in value.items():
-                    if sub not in _SECTIONS[key]:
+                    if sub not in _SECTIONS[key].model_fields:
                         raise ValueError(
                             f"unknown airframe override '{key}.{sub}' for airframe "
-                            f"'{self.name}'; known {key} keys: {sorted(_SECTIONS[key])}")
+                            f"'{self.name}'; known {key} keys: "
+                            f"{sorted(_SECTIONS[key].model_fields)}")
                     flat[sub] = v
             elif key in _KEY_SECTION:
                 flat[key] = value
@@ -269,90 +249,107 @@ class AirframeSpec:
         sub_changes: dict[str, dict[str, Any]] = {"gains": {}, "envelope": {}}
         for key, value in flat.items():
             section = _KEY_SECTION[key]
-            attr, conv = _SECTIONS[section][key]
-            number = _number(value, f"airframe override '{key}'")
+            if section != "limits" and getattr(self, section) is None:
+                raise ValueError(
+                    f"airframe override '{key}': airframe '{self.name}' has no {section}")
+            try:
+                number = _FIELD_ADAPTERS[key].validate_python(value)
+            except ValidationError as exc:
+                raise ValueError(f"airframe override '{key}': "
+                                 f"{exc.errors()[0]['msg']}, got {value!r}") from None
             if section == "limits":
-                top[attr] = conv(number)
+                top[_attr(key)] = _si(key, number)
             else:
-                if getattr(self, section) is None:
-                    raise ValueError(
-                        f"airframe override '{key}': airframe '{self.name}' has no {section}")
-                sub_changes[section][attr] = conv(number)
+                sub_changes[section][_attr(key)] = _si(key, number)
         for section, changes in sub_changes.items():
             if changes:
                 top[section] = dataclasses.replace(getattr(self, section), **changes)
         return dataclasses.replace(self, **top)
 
 
-def _ident(x: float) -> float:
-    return x
+# ------------------------------------------------------------------------- the file's schema
+def _key(attr: str) -> str:
+    """The file's key of a spec attribute: radians become degrees (``pitch_max_rad`` →
+    ``pitch_max_deg``, ``roll_rate_max_rad_s`` → ``roll_rate_max_deg_s``)."""
+    for si, file in (("_rad_s", "_deg_s"), ("_rad", "_deg")):
+        if attr.endswith(si):
+            return attr[: -len(si)] + file
+    return attr
 
 
-_Conv = Callable[[float], float]
-_LIMITS: dict[str, tuple[str, _Conv]] = {
-    "bank_limit_deg": ("bank_limit_rad", math.radians),
-    "airspeed_min_mps": ("airspeed_min_mps", _ident),
-    "airspeed_cruise_mps": ("airspeed_cruise_mps", _ident),
-    "airspeed_max_mps": ("airspeed_max_mps", _ident),
-    "stall_speed_mps": ("stall_speed_mps", _ident),
-    "climb_rate_max_mps": ("climb_rate_max_mps", _ident),
-    "sink_rate_max_mps": ("sink_rate_max_mps", _ident),
-}
-_ENVELOPE: dict[str, tuple[str, _Conv]] = {
-    "alpha_stall_deg": ("alpha_stall_rad", math.radians),
-    "stall_time_s": ("stall_time_s", _ident),
-    "roll_max_deg": ("roll_max_rad", math.radians),
-    "pitch_max_deg": ("pitch_max_rad", math.radians),
-    "airspeed_never_exceed_mps": ("airspeed_never_exceed_mps", _ident),
-    "altitude_max_m": ("altitude_max_m", _ident),
-}
-#: keys an airframe file may leave out
-_OPTIONAL = frozenset({"altitude_max_m"})
+def _attr(key: str) -> str:
+    """The spec attribute of a file key (the inverse of :func:`_key`)."""
+    for file, si in (("_deg_s", "_rad_s"), ("_deg", "_rad")):
+        if key.endswith(file):
+            return key[: -len(file)] + si
+    return key
 
 
-def _gain_keys() -> dict[str, tuple[str, _Conv]]:
-    keys: dict[str, tuple[str, _Conv]] = {}
-    for f in dataclasses.fields(InnerLoopGains):
-        if f.name.endswith("_rad_s"):
-            keys[f.name[: -len("_rad_s")] + "_deg_s"] = (f.name, math.radians)
-        elif f.name.endswith("_rad"):
-            keys[f.name[: -len("_rad")] + "_deg"] = (f.name, math.radians)
-        else:
-            keys[f.name] = (f.name, _ident)
-    return keys
+def _si(key: str, value: float | None) -> float | None:
+    """A file value in the spec's units: degrees to radians, the rest as it is."""
+    if value is not None and key.endswith(("_deg", "_deg_s")):
+        return math.radians(value)
+    return float(value) if value is not None else None
 
 
-_GAINS = _gain_keys()
-_SECTIONS: dict[str, dict[str, tuple[str, _Conv]]] = {
-    "limits": _LIMITS,
-    "envelope": _ENVELOPE,
-    "gains": _GAINS,
-}
-_KEY_SECTION: dict[str, str] = {k: s for s, table in _SECTIONS.items() for k in table}
+class _File(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-def _number(value: Any, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{what} must be a number, got {value!r}")
-    return float(value)
+#: a number as the file writes it (an int or a float, never a bool or a string)
+_Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+_Positive = Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]
+#: the inner-loop gains and limits that must be positive (the rest: any finite number)
+_POSITIVE_GAINS = frozenset({"roll_rate_max_rad_s", "pitch_rate_max_rad_s",
+                             "yaw_washout_tau_s", "aileron_max", "elevator_max", "rudder_max"})
+_LIMIT_ATTRS = ("bank_limit_rad", "airspeed_min_mps", "airspeed_cruise_mps",
+                "airspeed_max_mps", "stall_speed_mps", "climb_rate_max_mps",
+                "sink_rate_max_mps")
 
 
-def _section(data: Mapping[str, Any], section: str, name: str, cls: type) -> Any:
-    raw = data[section]
-    if not isinstance(raw, Mapping):
-        raise ValueError(f"airframe '{name}': '{section}' must be a mapping")
-    table = _SECTIONS[section]
-    unknown = sorted(set(raw) - set(table))
-    if unknown:
-        raise ValueError(f"airframe '{name}': unknown key '{section}.{unknown[0]}'")
-    missing = sorted(set(table) - set(raw) - _OPTIONAL)
-    if missing:
-        raise ValueError(f"airframe '{name}': missing key '{section}.{missing[0]}'")
-    values = {attr: conv(_number(raw[key], f"airframe '{name}': {section}.{key}"))
-              for key, (attr, conv) in table.items() if key in raw}
-    if cls is dict:
-        return values
-    return cls(**values)
+def _section_model(name: str, fields: dict[str, Any]) -> type[_File]:
+    return create_model(name, __base__=_File, **fields)
+
+
+LimitsFile = _section_model("LimitsFile", {
+    _key(a): (Annotated[float, Field(strict=True, gt=0, lt=85, allow_inf_nan=False)]
+              if a == "bank_limit_rad" else _Positive, ...)
+    for a in _LIMIT_ATTRS})
+EnvelopeFile = _section_model("EnvelopeFile", {
+    _key(f.name): ((_Positive | None, None) if f.name == "altitude_max_m" else (_Positive, ...))
+    for f in dataclasses.fields(EnvelopeLimits)})
+GainsFile = _section_model("GainsFile", {
+    _key(f.name): (_Positive if f.name in _POSITIVE_GAINS else _Finite, ...)
+    for f in dataclasses.fields(InnerLoopGains)})
+
+
+class JsbsimFile(_File):
+    """Where the airframe's JSBSim model comes from."""
+
+    model: Annotated[str, Field(min_length=1)]
+    source: ModelSource
+
+
+class AirframeFile(_File):
+    """``aircraft/<name>/airframe.yaml`` as written (the layout of the module docstring)."""
+
+    name: str
+    jsbsim: JsbsimFile | None = None
+    limits: LimitsFile  # type: ignore[valid-type]
+    envelope: EnvelopeFile | None = None  # type: ignore[valid-type]
+    gains: GainsFile | None = None  # type: ignore[valid-type]
+
+
+_SECTIONS: dict[str, type[_File]] = {"limits": LimitsFile, "envelope": EnvelopeFile,
+                                     "gains": GainsFile}
+_KEY_SECTION: dict[str, str] = {k: s for s, m in _SECTIONS.items() for k in m.model_fields}
+_FIELD_ADAPTERS: dict[str, TypeAdapter] = {
+    k: TypeAdapter(Annotated[info.annotation, info])
+    for m in _SECTIONS.values() for k, info in m.model_fields.items()}
+
+
+def _section_values(section: BaseModel) -> dict[str, Any]:
+    return {_attr(k): _si(k, v) for k, v in section.model_dump().items()}
 
 
 def airframe_from_mapping(data: Mapping[str, Any]) -> AirframeSpec:
@@ -366,29 +363,26 @@ def airframe_from_mapping(data: Mapping[str, Any]) -> AirframeSpec:
     if not isinstance(data, Mapping) or not isinstance(data.get("name"), str):
         raise ValueError("airframe file: top level must be a mapping with a 'name' string")
     name = data["name"]
-    unknown = sorted(set(data) - {"name", "jsbsim", "limits", "envelope", "gains"})
-    if unknown:
-        raise ValueError(f"airframe '{name}': unknown top-level key '{unknown[0]}'")
-    if "limits" not in data:
-        raise ValueError(f"airframe '{name}': missing section 'limits'")
-    model = source = None
-    if "jsbsim" in data:
-        js = data["jsbsim"]
-        if not isinstance(js, Mapping) or set(js) != {"model", "source"}:
-            raise ValueError(f"airframe '{name}': 'jsbsim' needs exactly 'model' and 'source'")
-        model = str(js["model"])
-        try:
-            source = ModelSource(js["source"])
-        except ValueError:
-            raise ValueError(
-                f"airframe '{name}': jsbsim.source must be one of "
-                f"{[m.value for m in ModelSource]}, got {js['source']!r}") from None
-    limits = _section(data, "limits", name, dict)
-    envelope = (_section(data, "envelope", name, EnvelopeLimits)
-                if "envelope" in data else None)
-    gains = _section(data, "gains", name, InnerLoopGains) if "gains" in data else None
-    return AirframeSpec(name=name, jsbsim_model=model, jsbsim_source=source,
-                        envelope=envelope, gains=gains, **limits)
+    try:
+        f = AirframeFile.model_validate(data)
+    except ValidationError as err:
+        raise ValueError(f"airframe '{name}': " + "; ".join(
+            _reason(p) for p in schema_problems(err, AirframeFile, data))) from None
+    return AirframeSpec(
+        name=name, jsbsim_model=f.jsbsim.model if f.jsbsim else None,
+        jsbsim_source=f.jsbsim.source if f.jsbsim else None,
+        envelope=EnvelopeLimits(**_section_values(f.envelope)) if f.envelope else None,
+        gains=InnerLoopGains(**_section_values(f.gains)) if f.gains else None,
+        **_section_values(f.limits))
+
+
+def _reason(p: SchemaProblem) -> str:
+    field = format_loc(p.loc)
+    if p.kind == "missing":
+        return f"missing key '{field}'"
+    if p.kind == "extra_forbidden":
+        return f"unknown key '{field}'" + p.reason.removeprefix(f"unknown key {p.loc[-1]!r}")
+    return f"{field}: {p.reason}"
 
 
 def load_airframe(name: str, root: Path | None = None) -> AirframeSpec:

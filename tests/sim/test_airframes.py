@@ -125,7 +125,7 @@ def test_the_ceiling_is_optional() -> None:
     del raw["envelope"]["altitude_max_m"]
     assert airframe_from_mapping(raw).envelope.altitude_max_m is None
     raw["envelope"]["altitude_max_m"] = -1
-    with pytest.raises(ValueError, match="envelope.altitude_max_m must be finite and > 0"):
+    with pytest.raises(ValueError, match="envelope.altitude_max_m: Input should be greater than 0"):
         airframe_from_mapping(raw)
 
 

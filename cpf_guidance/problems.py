@@ -1,7 +1,9 @@
-"""What is wrong with a configuration file, said as (field path, reason) pairs.
+"""What is wrong with a configuration file (a mission, a campaign, an airframe), said as
+(field path, reason) pairs.
 
 :class:`Problem` is one finding; :class:`ConfigError` carries every finding of one file
-(``MissionError`` for missions; the campaign's ``CampaignError`` is another). A single
+(the mission's ``MissionError``, the campaign's ``CampaignError``, the airframe file's
+``ValueError`` are built from them). A single
 problem prints as one line, ``file: field: reason``.
 
 :func:`schema_problems` reads a pydantic ``ValidationError`` into problems, for every schema
@@ -26,7 +28,7 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
-__all__ = ["Problem", "ConfigError", "MissionError", "SchemaProblem", "schema_problems",
+__all__ = ["Problem", "ConfigError", "SchemaProblem", "schema_problems",
            "format_loc", "suggest_key"]
 
 
@@ -53,10 +55,6 @@ class ConfigError(ValueError):
         else:
             lines = "\n".join(f"  - {p}" for p in problems)
             super().__init__(f"{source}: {len(problems)} problems\n{lines}")
-
-
-class MissionError(ConfigError):
-    """A mission that cannot fly."""
 
 
 _UNIT_SUFFIX = re.compile(r"_(deg|rad|m|mps|s|ms|hz|per_s|fps|kts|ft|km|kmh)$")
