@@ -232,6 +232,19 @@ def _group_items(df: pd.DataFrame, cols: list[str]
     return out
 
 
+def _at_most(plan: CampaignPlan, df: pd.DataFrame, most: int
+             ) -> tuple[list[str], list[tuple[list[str], pd.DataFrame]]]:
+    """The grouping columns and groups of the runs; grouped by the mode column alone (or
+    not at all) when the full grouping gives more than ``most`` groups."""
+    cols = _groups(plan, df)
+    items = _group_items(df, cols)
+    if len(items) > most:
+        mode = _mode_column(plan, df)
+        cols = [mode] if mode else []
+        items = _group_items(df, cols)
+    return cols, items
+
+
 def _plot_distributions(plan: CampaignPlan, df: pd.DataFrame, path: Path) -> Path | None:
     import matplotlib
 
@@ -239,12 +252,7 @@ def _plot_distributions(plan: CampaignPlan, df: pd.DataFrame, path: Path) -> Pat
     import matplotlib.pyplot as plt
     import numpy as np
 
-    cols = _groups(plan, df)
-    items = _group_items(df, cols)
-    if len(items) > MAX_GROUPS:
-        mode = _mode_column(plan, df)
-        cols = [mode] if mode else []
-        items = _group_items(df, cols)
+    cols, items = _at_most(plan, df, MAX_GROUPS)
     metrics = ["aircraft_spread_m", "cross_track_rms_max_m", "aircraft_settle_time_s",
                "theta_spread_m", "events_total"]
     fig, axes = plt.subplots(len(metrics), 1, figsize=(max(8.0, 0.7 * len(items) + 2), 9.5),
@@ -281,12 +289,7 @@ def _plot_bands(plan: CampaignPlan, df: pd.DataFrame, out: Path, path: Path) -> 
     import matplotlib.pyplot as plt
     import numpy as np
 
-    cols = _groups(plan, df)
-    items = _group_items(df, cols)
-    if len(items) > MAX_LINES:
-        mode = _mode_column(plan, df)
-        cols = [mode] if mode else []
-        items = _group_items(df, cols)
+    cols, items = _at_most(plan, df, MAX_LINES)
     panels = [("aircraft_spread_m", "aircraft spread [m]", "log"),
               ("theta_spread_m", "θ spread [m]", "log"),
               ("cross_track_abs_max_m", "worst |cross-track| [m]", "linear")]
