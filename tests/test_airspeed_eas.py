@@ -12,7 +12,8 @@ from cpf_guidance.wire import cpfmav
 from cpf_guidance.wire.codec import guided_change_speed
 from cpf_guidance.companion.core import CompanionConfig, CompanionCore
 from cpf_guidance.mission import build_agent_params, load_mission
-from cpf_guidance.session.inprocess import make_unicycle_team, run_inprocess
+from cpf_guidance.session.inprocess import run_inprocess
+from cpf_guidance.vehicles.unicycle_vehicle import make_unicycle_team
 from cpf_guidance.standin.aircraft import build_standin
 
 HIGH = ["origin.alt_m=3000.0"]  # the default mission 3.1 km AMSL: TAS/EAS = 1.166

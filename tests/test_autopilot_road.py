@@ -13,7 +13,8 @@ from cpf_guidance.companion.core import (
     ONBOARD_COMPONENT_ID, CompanionConfig, CompanionCore, EngageState,
 )
 from cpf_guidance.mission import build_agent_params, load_mission
-from cpf_guidance.session.inprocess import make_unicycle_team, run_inprocess
+from cpf_guidance.session.inprocess import run_inprocess
+from cpf_guidance.vehicles.unicycle_vehicle import make_unicycle_team
 from cpf_guidance.standin.aircraft import build_standin
 
 

@@ -9,68 +9,21 @@ advance every vehicle by one frame. No sockets; the agents are the ones a compan
 from __future__ import annotations
 
 import enum
-import math
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import Callable, Protocol
+from typing import Callable
 
 from cpf_guidance.session.bus import InMemoryBus
 from cpf_guidance.core.agent import Agent
-from cpf_guidance.core.types import AutopilotCommand, VehicleEstimate, seconds
-from cpf_guidance.vehicles.estimation import Estimator, noise_from_mission
+from cpf_guidance.core.types import seconds
 from cpf_guidance.mission.faults import FaultTimeline, network_faults
 from cpf_guidance.mission import Mission, MissionError, Problem, build_agent_params
-from cpf_guidance.vehicles.unicycle import UnicycleParams, UnicycleState
-from cpf_guidance.vehicles.unicycle_vehicle import UnicycleVehicle
+from cpf_guidance.vehicles.teams import VEHICLE_FACTORIES
 from cpf_guidance.session.runfolder import RunOutcome, TeamLog, summarize, write_run_folder
-from cpf_guidance.seeding import rng
 
-__all__ = ["SimVehicle", "run_inprocess", "make_unicycle_team", "VEHICLE_FACTORIES"]
+__all__ = ["run_inprocess"]
 
-
-class SimVehicle(Protocol):
-    """A simulated aircraft as the team runner drives it."""
-
-    aircraft_id: int
-    model_name: str
-
-    def estimate(self) -> VehicleEstimate: ...
-
-    def truth(self) -> dict[str, float]: ...
-
-    def apply(self, cmd: AutopilotCommand) -> None: ...
-
-    def advance(self, duration_us: int) -> None: ...
-
-    def outcome(self) -> str | None: ...
-
-
-def make_unicycle_team(mission: Mission) -> dict[int, SimVehicle]:
-    """One unicycle-plus-lag vehicle per aircraft, at the mission's start states."""
-    u = mission.model.unicycle
-    params = UnicycleParams(u.lambda_v, u.lambda_phi)
-    noise = noise_from_mission(mission.environment.noise)
-    frame_s = 1.0 / mission.guidance.rate_hz
-    team: dict[int, SimVehicle] = {}
-    for a in mission.aircraft:
-        v0 = a.start.airspeed_mps if a.start.airspeed_mps is not None else mission.speed.vd_mps
-        start = UnicycleState(a.start.north_m, a.start.east_m, math.radians(a.start.heading_deg),
-                              v0, 0.0)
-        est = Estimator(noise, rng(mission.seed, a.id, "estimation"), frame_s)
-        team[a.id] = UnicycleVehicle(a.id, start, params, u.dt_s, a.altitude_m, est)
-    return team
-
-
-def _jsbsim_team(mission: Mission) -> dict[int, SimVehicle]:
-    from cpf_guidance.vehicles.jsbsim_team import make_jsbsim_team  # imported only when asked for
-    return make_jsbsim_team(mission)
-
-
-VEHICLE_FACTORIES: dict[str, Callable[[Mission], dict[int, SimVehicle]]] = {
-    "unicycle": make_unicycle_team,
-    "jsbsim": _jsbsim_team,
-}
 
 _OUTCOMES = {o.value: o for o in RunOutcome}
 

@@ -32,13 +32,13 @@ import yaml
 from cpf_guidance.core.agent import AgentStatus
 from cpf_guidance.core.coordination import EventRecord
 from cpf_guidance.mission import Mission, aircraft_path, reference_path
+from cpf_guidance.vehicles.base import TRUTH_KEYS
 
 __all__ = ["RunOutcome", "TeamLog", "AircraftTotals", "AircraftFormation", "summarize",
            "aircraft_formation", "along_path_progress", "write_run_folder", "read_timeseries",
            "COLUMNS"]
 
-TRUTH_COLUMNS = ("north_m", "east_m", "alt_m", "course_rad", "groundspeed_mps",
-                 "airspeed_mps", "roll_rad")
+TRUTH_COLUMNS = TRUTH_KEYS  # what every vehicle's truth() has
 AGENT_COLUMNS = ("gamma_m", "theta_m", "vr_mps", "q_m", "q_ref_m", "bound_m", "e1_m", "e2_m",
                  "roll_cmd_rad", "airspeed_cmd_mps", "altitude_cmd_m", "event")
 COLUMNS = ("aircraft", "t_s", *TRUTH_COLUMNS, *AGENT_COLUMNS, "cross_track_m")

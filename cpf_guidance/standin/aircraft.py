@@ -33,10 +33,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import Iterable, Protocol
+from typing import Iterable
 
 from cpf_guidance.core.atmosphere import eas2tas_isa
 from cpf_guidance.core.types import G_MPS2, AutopilotCommand
+from cpf_guidance.vehicles.base import Vehicle
 from cpf_guidance.vehicles.estimation import TelemetryEstimator, noise_from_mission
 from cpf_guidance.wire import cpfmav
 from cpf_guidance.standin.endpoint import (
@@ -46,30 +47,13 @@ from cpf_guidance.wire.telemetry import TelemetryInput
 from cpf_guidance.mission import Mission, airframe_limits, standin_boot_us, standin_unix_epoch_us
 from cpf_guidance.seeding import rng
 
-__all__ = ["StandInVehicle", "StandIn", "build_standin"]
-
-
-class StandInVehicle(Protocol):
-    """What a stand-in flies: a vehicle with inner loops for bank, airspeed and altitude."""
-
-    aircraft_id: int
-
-    def truth_input(self, origin_lat_deg: float, origin_lon_deg: float,
-                    origin_alt_m: float) -> TelemetryInput: ...
-
-    def truth(self) -> dict[str, float]: ...
-
-    def apply(self, cmd: AutopilotCommand) -> None: ...
-
-    def advance(self, duration_us: int) -> None: ...
-
-    def outcome(self) -> str | None: ...
+__all__ = ["StandIn", "build_standin"]
 
 
 class StandIn:
     """A vehicle, its autopilot's estimation errors, and its MAVLink face."""
 
-    def __init__(self, aircraft_id: int, vehicle: StandInVehicle, endpoint: ArduPlaneEndpoint,
+    def __init__(self, aircraft_id: int, vehicle: Vehicle, endpoint: ArduPlaneEndpoint,
                  estimator: TelemetryEstimator, origin: tuple[float, float, float],
                  boot_us: int = 0) -> None:
         self.aircraft_id = aircraft_id
@@ -135,7 +119,7 @@ class StandIn:
         return self.endpoint.mode
 
 
-def build_standin(mission: Mission, aid: int, vehicle: StandInVehicle, t0_us: int = 0,
+def build_standin(mission: Mission, aid: int, vehicle: Vehicle, t0_us: int = 0,
                   mode: PlaneMode = PlaneMode.GUIDED) -> StandIn:
     """The stand-in of aircraft ``aid``: its endpoint configured from the mission (limits of
     its airframe, home at the mission origin, the companion on the same system id, its

@@ -4,7 +4,7 @@ One process hosts the stand-ins of the aircraft it is given (default: all of the
 each a :class:`~cpf_guidance.standin.aircraft.StandIn` (vehicle, autopilot estimation errors,
 ArduPlane-like endpoint) with its own UDP socket on ``aircraft[].link.autopilot_port`` and
 its own system id (the aircraft id). Vehicles come from
-:data:`~cpf_guidance.session.inprocess.VEHICLE_FACTORIES` (unicycle, JSBSim), whatever they are.
+:data:`~cpf_guidance.vehicles.teams.VEHICLE_FACTORIES` (unicycle, JSBSim), whatever they are.
 
 Who is talked to, per aircraft:
 - the companion: the address its messages (system id = the aircraft id, any component but
@@ -91,6 +91,7 @@ from cpf_guidance.session.runfolder import RunOutcome
 from cpf_guidance.runtime import JsonLines, ParentWatch, StopSignals
 from cpf_guidance.wire.signing import read_key, signing_config
 from cpf_guidance.standin.aircraft import StandIn, build_standin
+from cpf_guidance.vehicles.teams import VEHICLE_FACTORIES
 
 __all__ = ["VehicleOptions", "VehicleWorld", "run_vehicle"]
 
@@ -175,8 +176,6 @@ class VehicleWorld:
     """The stand-ins of one ``cpf vehicle`` process (see the module docstring)."""
 
     def __init__(self, opts: VehicleOptions) -> None:
-        from cpf_guidance.session.inprocess import VEHICLE_FACTORIES
-
         m = opts.mission
         self.opts = opts
         ids = tuple(sorted(opts.aircraft or m.ids))

@@ -2,9 +2,8 @@
 
 :class:`JsbsimVehicle` wraps one :class:`~cpf_guidance.vehicles.jsbsim.JsbsimAircraft`
 (trimmed at its mission start state, flown through the inner loops) with what a team run
-needs from a vehicle: the stand-in's :class:`~cpf_guidance.standin.aircraft.StandInVehicle`
-protocol (``truth_input``, ``truth``, ``apply``, ``advance``, ``outcome``) and the direct
-road's ``estimate`` (:class:`~cpf_guidance.session.inprocess.SimVehicle`).
+needs from a vehicle (:class:`~cpf_guidance.vehicles.base.Vehicle`: ``truth_input`` for the
+stand-in, ``estimate`` for the direct road, ``truth``, ``apply``, ``advance``, ``outcome``).
 :func:`make_jsbsim_team` builds one per aircraft of a mission, :func:`make_jsbsim_vehicle`
 one of them (what a SITL vehicle process flies).
 
@@ -44,6 +43,7 @@ from cpf_guidance.wire.telemetry import TelemetryInput
 from cpf_guidance.mission import Mission, airframe_spec
 from cpf_guidance.seeding import int_seed, rng
 from cpf_guidance.vehicles.airframes import AirframeSpec
+from cpf_guidance.vehicles.base import VehicleOutcome
 from cpf_guidance.vehicles.jsbsim import (
     AircraftState, EnvelopeViolation, FlightOutcome, JsbsimAircraft, TrimError,
 )
@@ -51,12 +51,12 @@ from cpf_guidance.vehicles.jsbsim import (
 __all__ = ["GustEvent", "JsbsimEnvironment", "JsbsimVehicle", "make_jsbsim_vehicle",
            "make_jsbsim_team", "RUN_OUTCOME_OF"]
 
-#: FlightOutcome → the run outcome's value (runfolder.RunOutcome) a team runner reports
-RUN_OUTCOME_OF: dict[FlightOutcome, str] = {
-    FlightOutcome.CRASHED: "crash",
-    FlightOutcome.STALLED: "stall",
-    FlightOutcome.LEFT_ENVELOPE: "left_envelope",
-    FlightOutcome.NON_FINITE: "numerical_failure",
+#: FlightOutcome → the vehicle outcome (the run outcome's value) a team runner reports
+RUN_OUTCOME_OF: dict[FlightOutcome, VehicleOutcome] = {
+    FlightOutcome.CRASHED: VehicleOutcome.CRASH,
+    FlightOutcome.STALLED: VehicleOutcome.STALL,
+    FlightOutcome.LEFT_ENVELOPE: VehicleOutcome.LEFT_ENVELOPE,
+    FlightOutcome.NON_FINITE: VehicleOutcome.NUMERICAL_FAILURE,
 }
 
 
@@ -257,9 +257,8 @@ class JsbsimVehicle:
         else:
             self._wind_est = (s.wind_n_mps, s.wind_e_mps, s.wind_d_mps)
 
-    def outcome(self) -> str | None:
-        """None while the flight is fine, else a run outcome value ("crash", "stall",
-        "left_envelope", "numerical_failure")."""
+    def outcome(self) -> VehicleOutcome | None:
+        """None while the flight is fine, else how it was lost."""
         v = self._violation
         return None if v is None else RUN_OUTCOME_OF[v.outcome]
 

@@ -1,4 +1,4 @@
-"""The unicycle-plus-lag aircraft as a simulated vehicle of the in-process team runner."""
+"""The unicycle-plus-lag aircraft as a simulated vehicle (:class:`~cpf_guidance.vehicles.base.Vehicle`)."""
 
 from __future__ import annotations
 
@@ -6,10 +6,14 @@ import math
 
 from cpf_guidance.core.types import G_MPS2, AutopilotCommand, VehicleEstimate, seconds
 from cpf_guidance.core.geodesy import tangent_plane
-from cpf_guidance.vehicles.estimation import Estimator
+from cpf_guidance.mission import Mission
+from cpf_guidance.seeding import rng
+from cpf_guidance.vehicles.base import VehicleOutcome
+from cpf_guidance.vehicles.estimation import Estimator, noise_from_mission
 from cpf_guidance.vehicles.unicycle import UnicycleParams, UnicycleState, rk4_step
+from cpf_guidance.wire.telemetry import TelemetryInput
 
-__all__ = ["UnicycleVehicle"]
+__all__ = ["UnicycleVehicle", "make_unicycle_team"]
 
 
 class UnicycleVehicle:
@@ -39,8 +43,6 @@ class UnicycleVehicle:
     def truth_input(self, origin_lat_deg: float, origin_lon_deg: float, origin_alt_m: float):
         """The true state as an autopilot's sensors would report it without error (a
         :class:`~cpf_guidance.wire.telemetry.TelemetryInput`), for the autopilot stand-in."""
-        from cpf_guidance.wire.telemetry import TelemetryInput
-
         n, e, psi, v, phi = self.x
         lat, lon, _ = tangent_plane(origin_lat_deg, origin_lon_deg, origin_alt_m
                                     ).local_to_geodetic(n, e, 0.0)
@@ -67,7 +69,28 @@ class UnicycleVehicle:
             self.x = rk4_step(self.x, self.u, self.p, self.dt_s)
         self.t_us += duration_us
 
-    def outcome(self) -> str | None:
+    def outcome(self) -> VehicleOutcome | None:
+        """NUMERICAL_FAILURE once the state holds a NaN or an infinity, else None."""
         if not all(math.isfinite(v) for v in self.x):
-            return "numerical_failure"
+            return VehicleOutcome.NUMERICAL_FAILURE
         return None
+
+    def outcome_detail(self) -> str:
+        """Always '': NUMERICAL_FAILURE is the whole story of a unicycle lost."""
+        return ""
+
+
+def make_unicycle_team(mission: Mission) -> dict[int, UnicycleVehicle]:
+    """One unicycle-plus-lag vehicle per aircraft, at the mission's start states."""
+    u = mission.model.unicycle
+    params = UnicycleParams(u.lambda_v, u.lambda_phi)
+    noise = noise_from_mission(mission.environment.noise)
+    frame_s = 1.0 / mission.guidance.rate_hz
+    team: dict[int, UnicycleVehicle] = {}
+    for a in mission.aircraft:
+        v0 = a.start.airspeed_mps if a.start.airspeed_mps is not None else mission.speed.vd_mps
+        start = UnicycleState(a.start.north_m, a.start.east_m, math.radians(a.start.heading_deg),
+                              v0, 0.0)
+        est = Estimator(noise, rng(mission.seed, a.id, "estimation"), frame_s)
+        team[a.id] = UnicycleVehicle(a.id, start, params, u.dt_s, a.altitude_m, est)
+    return team

@@ -19,7 +19,7 @@ from cpf_guidance.wire import cpfmav
 from cpf_guidance.wire.codec import LinkCodec, RejectReason, coord_from_mavlink, is_coordination
 from cpf_guidance.companion.core import CompanionConfig, CompanionCore
 from cpf_guidance.mission import build_agent_params, load_mission
-from cpf_guidance.session.inprocess import make_unicycle_team
+from cpf_guidance.vehicles.unicycle_vehicle import make_unicycle_team
 from cpf_guidance.standin.aircraft import build_standin
 
 MISSION = load_mission("mission_configs/paper_fig3.yaml")

@@ -19,7 +19,7 @@ from cpf_guidance.companion.core import (
 )
 from cpf_guidance.companion.clock import TEAM_EPOCH_UNIX_US, ClockMode, TeamClock
 from cpf_guidance.mission import build_agent_params, load_mission
-from cpf_guidance.session.inprocess import make_unicycle_team
+from cpf_guidance.vehicles.unicycle_vehicle import make_unicycle_team
 from cpf_guidance.standin.aircraft import build_standin
 
 FIG3 = "mission_configs/paper_fig3.yaml"

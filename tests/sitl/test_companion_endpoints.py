@@ -22,7 +22,7 @@ from cpf_guidance.wire import cpfmav
 from cpf_guidance.wire.codec import LinkCodec
 from cpf_guidance.mission import load_mission
 from cpf_guidance.standin.aircraft import build_standin
-from cpf_guidance.session.inprocess import make_unicycle_team
+from cpf_guidance.vehicles.unicycle_vehicle import make_unicycle_team
 
 FIG2 = str(ROOT / "mission_configs" / "paper_fig2.yaml")
 FRAMES = 240  # 12 s at 20 Hz

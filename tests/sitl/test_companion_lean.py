@@ -15,7 +15,7 @@ from cpf_guidance.wire.codec import LinkCodec
 from cpf_guidance.wire.udp import DatagramSocket, find_free_udp_ports
 from cpf_guidance.mission import load_mission
 from cpf_guidance.standin.aircraft import build_standin
-from cpf_guidance.session.inprocess import make_unicycle_team
+from cpf_guidance.vehicles.unicycle_vehicle import make_unicycle_team
 
 FIG2 = str(ROOT / "mission_configs" / "paper_fig2.yaml")
 HEAVY = ("jsbsim", "matplotlib", "pandas", "pyarrow", "dask", "distributed", "tqdm",
