@@ -5,7 +5,8 @@ Circle mission (chain 1–2–3), refresh 2 s, silence timeout 5 s, 80 s; faults
 
 import pytest
 
-from cpf_guidance.mission import MissionError, load_mission
+from cpf_guidance.mission import FaultKind, MissionError, load_mission
+from cpf_guidance.mission.faults import FaultTimeline
 from cpf_guidance.session.inprocess import run_inprocess
 
 BASE = ["coordination.mu_m=0.01", "coordination.refresh_s=2",
@@ -89,3 +90,33 @@ def test_per_link_faults():
     a = {x["id"]: x for x in s["aircraft"]}
     assert a[2]["messages_received"] == a[3]["messages_sent"]  # nothing from 1 reached 2
     assert s["network"]["lost"] == a[1]["messages_sent"]
+
+
+def test_every_fault_kind_has_its_timeline_rule():
+    """One event of each FaultKind at t = 5 s for 2 s (both on frames of the 50 Hz mission);
+    each shows in the timeline's answer for its kind only, on [t, t + duration) (the kill:
+    from t on)."""
+    events = {FaultKind.KILL_COMPANION: "{t_s: 5, kind: kill_companion, aircraft: 1}",
+              FaultKind.AUTOPILOT_LINK_CUT:
+                  "{t_s: 5, kind: autopilot_link_cut, aircraft: 1, duration_s: 2}",
+              FaultKind.SILENCE: "{t_s: 5, kind: silence, aircraft: 1, duration_s: 2}",
+              FaultKind.LEAVE_GUIDED:
+                  "{t_s: 5, kind: leave_guided, aircraft: 1, duration_s: 2, mode: LOITER}"}
+    assert set(events) == set(FaultKind)
+    for kind, event in events.items():
+        m = load_mission("mission_configs/circle_team.yaml", [f"faults=[{event}]"])
+        assert m.faults[0].kind is kind
+        tl = FaultTimeline(m)
+        t0, t_end = 5_000_000, 7_000_000
+        answers = {FaultKind.KILL_COMPANION: [tl.killed(1, t) for t in (t0 - 1, t0, t_end)],
+                   FaultKind.AUTOPILOT_LINK_CUT: [tl.link_cut(1, t) for t in (t0 - 1, t0, t_end)],
+                   FaultKind.SILENCE: [tl.silenced(1, t) for t in (t0 - 1, t0, t_end)],
+                   FaultKind.LEAVE_GUIDED: [[c.mode for c in tl.modes_at(t)]
+                                            for t in (t0 - 1, t0, t_end)]}
+        expected = {FaultKind.KILL_COMPANION: [False, True, True],
+                    FaultKind.AUTOPILOT_LINK_CUT: [False, True, False],
+                    FaultKind.SILENCE: [False, True, False],
+                    FaultKind.LEAVE_GUIDED: [[], ["LOITER"], ["GUIDED"]]}
+        quiet = {FaultKind.KILL_COMPANION: [False] * 3, FaultKind.AUTOPILOT_LINK_CUT: [False] * 3,
+                 FaultKind.SILENCE: [False] * 3, FaultKind.LEAVE_GUIDED: [[], [], []]}
+        assert answers == {**quiet, kind: expected[kind]}, kind

@@ -45,7 +45,7 @@ from cpf_guidance.mission.load import (
 from cpf_guidance.mission.overrides import apply_overrides, set_path
 from cpf_guidance.mission.errors import MissionError
 from cpf_guidance.problems import ConfigError, Problem, suggest_key
-from cpf_guidance.mission.schema import Mission
+from cpf_guidance.mission.schema import FaultKind, Mission
 
 __all__ = [
     "Mission",
@@ -72,4 +72,5 @@ __all__ = [
     "airframe_spec",
     "standin_boot_us",
     "standin_unix_epoch_us",
+    "FaultKind",
 ]

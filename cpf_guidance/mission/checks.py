@@ -21,7 +21,7 @@ from cpf_guidance.mission.build import (
     reference_path,
 )
 from cpf_guidance.problems import Problem
-from cpf_guidance.mission.schema import Mission
+from cpf_guidance.mission.schema import FaultKind, Mission
 from cpf_guidance.wire.signing import KeyFileError, read_key
 
 __all__ = ["semantic_problems"]
@@ -93,7 +93,7 @@ def semantic_problems(m: Mission) -> list[Problem]:
     for k, f in enumerate(m.faults):
         if f.aircraft not in ids_set:
             out.append(Problem(f"faults[{k}].aircraft", f"no aircraft with id {f.aircraft}"))
-        if f.kind != "kill_companion" and f.duration_s is None:
+        if f.kind is not FaultKind.KILL_COMPANION and f.duration_s is None:
             out.append(Problem(f"faults[{k}].duration_s", f"a {f.kind} needs a duration"))
         if f.t_s >= m.session.duration_s:
             out.append(Problem(f"faults[{k}].t_s", "the fault would come after the end"))

@@ -19,10 +19,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cpf_guidance.mission.schema import Mission
+from cpf_guidance.mission.schema import FaultKind, Mission
 from cpf_guidance.seeding import rng as seeded_rng
 
-__all__ = ["FaultTimeline", "LinkFaults", "ModeChange", "NetworkFaults", "network_faults"]
+__all__ = ["FaultKind", "FaultTimeline", "LinkFaults", "ModeChange", "NetworkFaults",
+           "network_faults"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -126,7 +127,13 @@ def _frame_at_or_after(t_s: float, frame_us: int) -> int:
 
 
 class FaultTimeline:
-    """Which faults hold at each frame of a run."""
+    """Which faults hold at each frame of a run, by :class:`FaultKind`:
+
+    - KILL_COMPANION: ``killed`` from the event's frame on (the earliest, if several);
+    - AUTOPILOT_LINK_CUT: ``link_cut`` on the frames of [t, t + duration);
+    - SILENCE: ``silenced`` on the frames of [t, t + duration);
+    - LEAVE_GUIDED: ``modes_at`` the event's frame gives its ``mode``, at the end's GUIDED.
+    """
 
     def __init__(self, mission: Mission) -> None:
         f = mission.frame_us
@@ -137,15 +144,18 @@ class FaultTimeline:
         for e in mission.faults:
             start = _frame_at_or_after(e.t_s, f)
             end = _frame_at_or_after(e.t_s + (e.duration_s or 0.0), f)
-            if e.kind == "kill_companion":
-                self.kills[e.aircraft] = min(start, self.kills.get(e.aircraft, start))
-            elif e.kind == "autopilot_link_cut":
-                self.cuts.append((e.aircraft, start, end))
-            elif e.kind == "silence":
-                self.silences.append((e.aircraft, start, end))
-            elif e.kind == "leave_guided":
-                self.mode_changes.setdefault(start, []).append(ModeChange(e.aircraft, e.mode))
-                self.mode_changes.setdefault(end, []).append(ModeChange(e.aircraft, "GUIDED"))
+            match e.kind:
+                case FaultKind.KILL_COMPANION:
+                    self.kills[e.aircraft] = min(start, self.kills.get(e.aircraft, start))
+                case FaultKind.AUTOPILOT_LINK_CUT:
+                    self.cuts.append((e.aircraft, start, end))
+                case FaultKind.SILENCE:
+                    self.silences.append((e.aircraft, start, end))
+                case FaultKind.LEAVE_GUIDED:
+                    self.mode_changes.setdefault(start, []).append(ModeChange(e.aircraft, e.mode))
+                    self.mode_changes.setdefault(end, []).append(ModeChange(e.aircraft, "GUIDED"))
+                case _:
+                    raise ValueError(f"faults: no timeline rule for kind {e.kind!r}")
 
     def killed(self, aid: int, t_us: int) -> bool:
         return aid in self.kills and t_us >= self.kills[aid]

@@ -9,6 +9,7 @@ SI for the rest of the code. The checks that span fields (ids, topology, envelop
 
 from __future__ import annotations
 
+import enum
 from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
@@ -20,7 +21,8 @@ __all__ = [
     "ArcSegment", "CompositeSpec", "PathSpec", "Speed", "Guidance", "Topology",
     "Coordination", "Start", "LimitsSpec", "LinkSpec", "StandInSpec", "AircraftSpec",
     "UnicycleModel", "JsbsimModel", "Model", "Wind", "Turbulence", "Gust", "Noise",
-    "Environment", "LinkFaultSpec", "DirectedLink", "Network", "FaultEvent", "Security",
+    "Environment", "LinkFaultSpec", "DirectedLink", "Network", "FaultKind", "FaultEvent",
+    "Security",
     "Session", "Evaluation", "Mission",
 ]
 
@@ -294,17 +296,21 @@ class Network(LinkFaultSpec):
     links: list[DirectedLink] = []
 
 
-class FaultEvent(_Strict):
-    """One event of the mission's fault timeline.
+class FaultKind(enum.StrEnum):
+    """What a fault event does to ``aircraft`` (``faults[].kind``)."""
 
-    kind: ``kill_companion`` (the companion of ``aircraft`` dies at t_s), ``autopilot_link_cut``
-    (its autopilot link carries nothing for ``duration_s``), ``leave_guided`` (a pilot takes
-    the aircraft out of GUIDED for ``duration_s``, into ``mode``), ``silence`` (its coordination
-    messages are lost for ``duration_s``).
-    """
+    KILL_COMPANION = "kill_companion"  # its companion dies at t_s (for good)
+    AUTOPILOT_LINK_CUT = "autopilot_link_cut"  # its autopilot link carries nothing
+    LEAVE_GUIDED = "leave_guided"  # a pilot takes it out of GUIDED, into ``mode``
+    SILENCE = "silence"  # its coordination messages are lost
+
+
+class FaultEvent(_Strict):
+    """One event of the mission's fault timeline: ``kind`` (:class:`FaultKind`) at ``t_s``,
+    for ``duration_s`` (every kind but ``kill_companion`` needs one)."""
 
     t_s: NonNegFloat
-    kind: Literal["kill_companion", "autopilot_link_cut", "leave_guided", "silence"]
+    kind: FaultKind
     aircraft: Annotated[int, Field(ge=1, le=255)]
     duration_s: Union[PositiveFloat, None] = None
     mode: Literal["FBWA", "MANUAL", "STABILIZE", "LOITER", "RTL", "CIRCLE"] = "FBWA"

@@ -62,7 +62,7 @@ from cpf_guidance.mission.faults import FaultTimeline
 from cpf_guidance.core.geodesy import tangent_plane
 from cpf_guidance.standin.endpoint import PlaneMode
 from cpf_guidance.wire.udp import find_free_udp_ports
-from cpf_guidance.mission import Mission, airframe_limits
+from cpf_guidance.mission import FaultKind, Mission, airframe_limits
 from cpf_guidance.session.runfolder import RunOutcome, TeamLog, summarize, write_run_folder
 from cpf_guidance.session import records as R
 from cpf_guidance.session.sitl import (
@@ -154,7 +154,7 @@ def arduplane_problems(mission: Mission, physics: Physics) -> list[str]:
         out.append("--physics jsbsim (ArduPilot's JSON backend served by the project's JSBSim) "
                    "is not there yet: use --physics builtin (ArduPlane's own plane model)")
     for f in mission.faults:
-        if f.kind != "leave_guided":
+        if f.kind is not FaultKind.LEAVE_GUIDED:
             out.append(f"faults: {f.kind} is not flown with --autopilot arduplane "
                        f"(only leave_guided)")
     if mission.security.sign_autopilot_link:
