@@ -48,6 +48,7 @@ from collections import Counter
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import NamedTuple
 
 from cpf_guidance.standin.modes import ModeLogic, PlaneMode
 from cpf_guidance.standin.params import PlaneParams
@@ -98,9 +99,12 @@ class EndpointCounters:
     invalid_attitude_targets: int = 0  # non-finite quaternion
 
 
-@dataclass(frozen=True, slots=True)
-class CommandInt:
-    """A command in COMMAND_INT form (COMMAND_LONG converted as ArduPilot converts it)."""
+class CommandInt(NamedTuple):
+    """A command in COMMAND_INT form (COMMAND_LONG converted as ArduPilot converts it).
+
+    Immutable; a NamedTuple rather than a frozen dataclass because one is built per command
+    and a frozen dataclass's ``__init__`` costs several times a tuple's.
+    """
 
     command: int
     frame: int
@@ -113,10 +117,10 @@ class CommandInt:
     z: float
 
 
-@dataclass(frozen=True, slots=True)
-class Context:
+class Context(NamedTuple):
     """What a handler works on: the endpoint's parts and the instant (autopilot ``t_us``,
-    the aircraft's ``state`` then)."""
+    the aircraft's ``state`` then). Immutable, built once per step (a NamedTuple, as
+    :class:`CommandInt`)."""
 
     params: PlaneParams
     modes: ModeLogic

@@ -172,9 +172,10 @@ class ArduPlaneEndpoint:
         self._t_us = t_us
         self._state = state
         out: list[cpfmav.MAVLink_message] = []
-        ctx = Context(self.params, self._modes, self._streams, self.counters, state, t_us)
-        for msg in inbound:
-            out.extend(handle_message(msg, ctx))
+        if inbound:  # () on a telemetry-only step
+            ctx = Context(self.params, self._modes, self._streams, self.counters, state, t_us)
+            for msg in inbound:
+                out.extend(handle_message(msg, ctx))
         self._demand = self._modes.update_demand(state, t_us)
         out.extend(self._streams.due(t_us, state, self._modes.mode, self._modes.armed))
         return StepOutput(tuple(out), self._demand)

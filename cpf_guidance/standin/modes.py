@@ -1,4 +1,4 @@
-"""ArduPlane's flight modes as the stand-in keeps them: the mode, its targets, the lapse, the loiter.
+"""ArduPlane's flight modes as the stand-in keeps them: the mode, its targets, the lapse, loiter.
 
 :class:`ModeLogic` holds what ArduPlane's ``Mode`` objects and ``plane.guided_state`` hold
 for a companion in GUIDED (ArduPlane/mode.cpp, mode_guided.cpp, Attitude.cpp), and turns it

@@ -1,4 +1,4 @@
-"""The unicycle-plus-lag aircraft as a simulated vehicle (:class:`~cpf_guidance.vehicles.base.Vehicle`)."""
+"""The unicycle-plus-lag aircraft as a simulated :class:`~cpf_guidance.vehicles.base.Vehicle`."""
 
 from __future__ import annotations
 
