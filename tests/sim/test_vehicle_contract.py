@@ -2,9 +2,9 @@
 fly (every entry of VEHICLE_FACTORIES: the unicycle and the JSBSim cpfuav).
 
 The mission is the default one (three cpfuav, 20 Hz guidance) with its start states; each
-check flies aircraft 1 for a few seconds of a right turn. Tolerances are stated with each
-check: exact (1e-9) where two views of one instant are compared, loose (the inner loops'
-settling) where a command is flown.
+check flies aircraft 1 for a few seconds of a right turn, or, for the outcome, into a loss.
+Tolerances are stated with each check: exact (1e-9) where two views of one instant are
+compared, loose (the inner loops' settling) where a command is flown.
 """
 
 from __future__ import annotations
@@ -140,6 +140,28 @@ def test_two_vehicles_of_one_mission_and_seed_fly_the_same_numbers(model):
     assert (ea.north_m, ea.east_m) != (ec.north_m, ec.east_m)
     truth = c.truth()
     assert abs(ec.north_m - truth["north_m"]) < 12.0 and abs(ec.east_m - truth["east_m"]) < 12.0
+
+
+#: a command each model cannot survive: a NaN bank integrates to a NaN state (the unicycle
+#: takes any number); an altitude 200 m below the ground flies JSBSim into it (in about 35 s)
+LOSING = {"unicycle": (AutopilotCommand(math.nan, 20.0, 100.0), VehicleOutcome.NUMERICAL_FAILURE),
+          "jsbsim": (AutopilotCommand(0.0, 20.0, -200.0), VehicleOutcome.CRASH)}
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_a_lost_flight_says_how_as_a_vehicle_outcome(model):
+    assert set(LOSING) == set(MODELS)
+    m, team = _team(model, QUIET)
+    v = team[1]
+    cmd, expected = LOSING[model]
+    for _ in range(round(60e6 / m.frame_us)):  # at most 60 s
+        v.apply(cmd)
+        v.advance(m.frame_us)
+        if v.outcome() is not None:
+            break
+    assert v.outcome() is expected
+    assert isinstance(v.outcome_detail(), str)
+    assert team[2].outcome() is None  # one aircraft's loss is its own
 
 
 def test_every_vehicle_outcome_ends_a_run_with_the_run_outcome_of_its_value():
