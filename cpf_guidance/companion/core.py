@@ -18,6 +18,17 @@ against the same autopilot stand-in without sockets, so both fly with the same n
   autopilot rebooted) is held, never stepped backwards; both are counted. A frame is always
   named by its autopilot time (``CompanionStep.autopilot_us``: the lockstep's frame
   identity), whatever the guidance clock.
+- Coordination news that comes while a frame runs no guidance (no time base yet) or
+  while no telemetry comes (:meth:`CompanionCore.no_telemetry`) is held, and handed to the
+  next step that runs, ahead of that step's own inbox.
+- The autopilot's clock going back (a GLOBAL_POSITION_INT older than the last step's, an
+  autopilot rebooted or a stale copy) is counted; on the autopilot clock that message is
+  dropped (the guidance would step back), on the unix clock it is taken and the guidance
+  holds until the time base moves on.
+- The autopilot is lost after :data:`AUTOPILOT_TIMEOUT_US` of its own clock without
+  telemetry (:meth:`CompanionCore.no_telemetry`: a lockstep tick, or the transport's
+  estimate of the autopilot's time when it has heard nothing): it stops commanding and
+  tells its neighbours (CPF_EVENT with LEAVING); telemetry coming back resumes it.
 - Airspeeds: ArduPlane's (VFR_HUD.airspeed, GUIDED_CHANGE_SPEED) are equivalent airspeed
   (EAS); the guidance computes true airspeed (TAS). The core converts with the autopilot's
   own EAS2TAS when it reports one (AIRSPEED_AUTOCAL, sent while ArduPilot calibrates its
@@ -39,6 +50,7 @@ from __future__ import annotations
 import enum
 import math
 from collections import Counter
+from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 
 from cpf_guidance.core.agent import Agent, AgentStatus
@@ -55,12 +67,13 @@ from cpf_guidance.wire.telemetry import (
 )
 
 __all__ = ["EngageState", "CompanionConfig", "CompanionStep", "CompanionCore",
-           "GUIDED_MODE", "ONBOARD_COMPONENT_ID"]
+           "AUTOPILOT_TIMEOUT_US", "GUIDED_MODE", "ONBOARD_COMPONENT_ID"]
 
 GUIDED_MODE = 15  # ArduPlane custom_mode
 EAS2TAS_FRESH_MS = 5000  # how long a reported EAS2TAS is used (autopilot ms)
 EAS2TAS_RANGE = (0.5, 5.0)  # a reported EAS2TAS outside this is refused (and counted)
 ONBOARD_COMPONENT_ID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
+AUTOPILOT_TIMEOUT_US = 1_000_000  # the autopilot is lost after this much of its clock unheard
 
 
 #: where :meth:`CompanionCore.on_autopilot` keeps the latest of each telemetry message
@@ -131,6 +144,7 @@ class CompanionCounters:
     invalid_telemetry: int = 0  # steps skipped: the telemetry gave a non-finite estimate
     waiting_clock: int = 0  # frames without guidance: no time base yet (unix clock)
     clock_held: int = 0  # frames without guidance: the guidance time did not advance
+    clock_backwards: int = 0  # GLOBAL_POSITION_INT older than the last step's
     eas2tas_refused: int = 0  # AIRSPEED_AUTOCAL with a non-finite or implausible EAS2TAS
 
 
@@ -161,6 +175,8 @@ class CompanionCore:
         self._sent_airspeed: float | None = None
         self._sent_altitude: float | None = None
         self._ever_engaged = False
+        self._heard_us: int | None = None  # autopilot µs of the last telemetry taken
+        self._held_news: list[CoordMessage] = []  # news no step has taken yet
 
     # ---------------------------------------------------------------- start
     def startup_messages(self) -> list[cpfmav.MAVLink_message]:
@@ -175,20 +191,29 @@ class CompanionCore:
         return out
 
     # ---------------------------------------------------------------- input
-    def on_autopilot(self, msg: cpfmav.MAVLink_message) -> None:
-        """Take one message from the autopilot (others' system ids are the caller's to drop)."""
+    def on_autopilot(self, msg: cpfmav.MAVLink_message) -> bool:
+        """Take one message from the autopilot (others' system ids are the caller's to drop);
+        False if it was dropped: a GLOBAL_POSITION_INT older than the last step's on the
+        autopilot clock (counted as ``clock_backwards`` on either clock)."""
         mid = msg.get_msgId()
+        if mid == cpfmav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+            last = self._last_step_ms
+            if last is not None and msg.time_boot_ms < last:
+                self.counters.clock_backwards += 1
+                if self.cfg.clock is ClockMode.AUTOPILOT:
+                    return False  # (unix: taken; the guidance holds until the base moves on)
+            self._heard_us = int(msg.time_boot_ms) * 1000
         if mid == cpfmav.MAVLINK_MSG_ID_HEARTBEAT:
             if msg.type == cpfmav.MAV_TYPE_GCS:
                 return
             self._mode = int(msg.custom_mode)
-            return
+            return True
         if mid == cpfmav.MAVLINK_MSG_ID_COMMAND_ACK:
             self.counters.acks[(int(msg.command), int(msg.result))] += 1
-            return
+            return True
         if mid == cpfmav.MAVLINK_MSG_ID_SYSTEM_TIME:
             self.clock.on_system_time(int(msg.time_unix_usec), int(msg.time_boot_ms))
-            return
+            return True
         if mid == cpfmav.MAVLINK_MSG_ID_AIRSPEED_AUTOCAL:
             r = float(msg.EAS2TAS)
             if math.isfinite(r) and EAS2TAS_RANGE[0] <= r <= EAS2TAS_RANGE[1]:
@@ -196,16 +221,37 @@ class CompanionCore:
                 self._eas2tas_reported = (r, at)
             else:
                 self.counters.eas2tas_refused += 1
-            return
+            return True
         slot = _TELEMETRY_SLOT.get(mid)
         if slot is not None:
             setattr(self, slot, telemetry_from_mavlink(msg))
+        return True
+
+    @property
+    def heard_autopilot_us(self) -> int | None:
+        """Autopilot time (µs, time_boot_ms · 1000) of the last telemetry taken (None
+        before any)."""
+        return self._heard_us
+
+    def no_telemetry(self, autopilot_us: int, inbox: Iterable[CoordMessage] = ()
+                     ) -> CompanionStep:
+        """A frame at autopilot time ``autopilot_us`` came without telemetry (a lockstep
+        tick; or, in real time, the transport's estimate of the autopilot's time when it
+        has heard nothing). ``inbox`` is held for the next step. Once the autopilot's clock
+        is :data:`AUTOPILOT_TIMEOUT_US` past the last telemetry (past the first such frame
+        if none ever came), the autopilot is lost: see :meth:`autopilot_lost`."""
+        self._held_news.extend(inbox)
+        if self._heard_us is None:
+            self._heard_us = autopilot_us
+        if autopilot_us - self._heard_us >= AUTOPILOT_TIMEOUT_US:
+            return self.autopilot_lost(autopilot_us)
+        return CompanionStep(self.clock.guidance_us(autopilot_us), (), (), None, self.state,
+                             autopilot_us)
 
     def autopilot_lost(self, autopilot_us: int) -> CompanionStep:
-        """The transport has heard nothing from the autopilot for too long (its own clock
-        decides; ``autopilot_us`` is the autopilot time it has reached): stop commanding,
-        say so (state AUTOPILOT_LOST, and LEAVING to the neighbours), and resume when
-        telemetry comes back."""
+        """Nothing from the autopilot for too long (``autopilot_us``: the autopilot time
+        reached): stop commanding, say so (state AUTOPILOT_LOST, and LEAVING to the
+        neighbours, once), and resume when telemetry comes back."""
         out: list[Outbound] = []
         t_us = self.clock.guidance_us(autopilot_us)
         if self.state is not EngageState.AUTOPILOT_LOST:
@@ -258,14 +304,18 @@ class CompanionCore:
     # ---------------------------------------------------------------- one step
     def poll(self, inbox: list[CoordMessage]) -> CompanionStep | None:
         """Run a guidance step if one is due; ``inbox`` holds the coordination messages
-        received since the last step (the caller drains its socket first)."""
+        received since the last step (the caller drains its socket first). News that no
+        step takes (none due, or the due frame runs no guidance) is held for the next step
+        that runs, and goes ahead of that step's inbox."""
         if not self.step_due:
+            self._held_news.extend(inbox)
             return None
         assert self._gpi is not None and self._att is not None and self._hud is not None
         t_us = self.due_t_us
         self._last_step_ms = self._gpi.time_boot_ms
         ap_us = self._gpi.time_boot_ms * 1000
         if t_us is None:  # no guidance this frame: wait for the time base, never go back
+            self._held_news.extend(inbox)
             if not self.clock.known:
                 self.counters.waiting_clock += 1
                 if self.state is EngageState.WAITING_TELEMETRY:
@@ -274,6 +324,9 @@ class CompanionCore:
                 self.counters.clock_held += 1
             return CompanionStep(None, (), (), None, self.state, ap_us)
         self._last_t_us = t_us
+        if self._held_news:
+            inbox = [*self._held_news, *inbox]
+            self._held_news = []
         t_s = t_us / 1_000_000
         self.counters.steps += 1
         guided = self._mode == GUIDED_MODE

@@ -29,8 +29,10 @@ coordination inbox, steps, then sends the coordination datagrams, then one datag
 commands (plus a 1 Hz HEARTBEAT, and in lockstep the CPF_LOCKSTEP_ACK last; see
 :mod:`cpf_guidance.wire.lockstep`). The wall clock is used only for link housekeeping
 (re-sending the stream requests until telemetry flows, heartbeats while it does not,
-declaring a silent autopilot lost after ``autopilot_timeout_s``, log flushing), never by the
-guidance.
+estimating the autopilot's time when it has gone silent, log flushing), never by the
+guidance. Every decision on what comes in (engagement, the autopilot lost after
+:data:`~cpf_guidance.companion.core.AUTOPILOT_TIMEOUT_US` of its clock, a clock going back,
+news held until a step can take it) is the core's.
 
 Three clocks, never mixed up:
 
@@ -45,8 +47,9 @@ Three clocks, never mixed up:
   the logs, so that a session's run folder is in simulated time.
 
 In lockstep, a ``CPF_LOCKSTEP_TICK`` in place of telemetry (the mission cut the autopilot
-link, :mod:`cpf_guidance.wire.lockstep`) gives it the time: it declares the autopilot lost
-after ``autopilot_timeout_s`` of simulated silence and acknowledges the frame.
+link, :mod:`cpf_guidance.wire.lockstep`) gives it the time: the core hears a frame without
+telemetry (:meth:`~cpf_guidance.companion.core.CompanionCore.no_telemetry`), and the frame is
+acknowledged.
 
 Nothing received from the network can stop it: undecodable bytes, other systems' messages,
 unknown senders, unsigned or replayed frames, telemetry that gives a non-finite estimate and
@@ -68,7 +71,6 @@ from __future__ import annotations
 
 import logging
 import select
-import sys
 import time
 from collections import Counter
 from collections.abc import Sequence
@@ -138,7 +140,6 @@ class CompanionOptions:
     autopilot_tlog: bool = True
     report_json: bool = False  # JSON progress lines on stdout (for cpf sitl)
     startup_retry_s: float = 2.0
-    autopilot_timeout_s: float = 1.0  # silence after which the autopilot is lost
     peer_relearn_s: float = 2.0  # udpin: a new autopilot address is taken after this silence
     clock: ClockMode | None = None  # the guidance's time base; None: the mission's session.clock
     exit_with_parent: bool = False  # stop when the process that started this one exits
@@ -352,7 +353,6 @@ class CompanionProcess:
         self._status_seq = 0
         self._next_status = 0.0  # monotonic time of the next status file write
         self.next_heartbeat_us = 0
-        self.clock_backwards = 0
         self.stopped_by = ""
         self._streaming = False  # telemetry has arrived since the last (re)start
         self._startup_wall: float | None = None
@@ -432,14 +432,14 @@ class CompanionProcess:
             return
         core = self.core
         if (not self.opts.lockstep and self._last_gpi_wall is not None
-                and now - self._last_gpi_wall > self.opts.autopilot_timeout_s
                 and core.state is not EngageState.AUTOPILOT_LOST):
             # the autopilot's clock has stopped with it: extrapolate it by the wall clock
             t_us = self.t_us + int((now - self._last_gpi_wall) * 1e6)
-            lost = core.autopilot_lost(t_us)
-            self._signing_clock(t_us)
-            self._send_coord(t_us, lost.to_neighbours)
-            self._say_state(f"nothing heard for {now - self._last_gpi_wall:.1f} s")
+            step = core.no_telemetry(t_us)
+            if step.state is EngageState.AUTOPILOT_LOST:
+                self._signing_clock(t_us)
+                self._send_coord(t_us, step.to_neighbours)
+                self._say_state(f"nothing heard for {now - self._last_gpi_wall:.1f} s")
         if self._streaming and not self.opts.lockstep and self._last_gpi_wall is not None \
                 and now - self._last_gpi_wall > self.opts.startup_retry_s:
             self._streaming = False  # telemetry stopped: ask again (autopilot rebooted?)
@@ -466,29 +466,22 @@ class CompanionProcess:
             standin_lockstep = mismatch_from(m)
             if standin_lockstep is not None and standin_lockstep != self.opts.lockstep:
                 self.mismatch = standin_lockstep
-            if m.get_msgId() == _GPI:
-                last = core.last_step_ms
-                if last is not None and m.time_boot_ms < last:
-                    self.clock_backwards += 1
-                    if core.cfg.clock is ClockMode.AUTOPILOT:
-                        continue  # (unix: the core holds until the time base moves on)
+            if core.on_autopilot(m) and m.get_msgId() == _GPI:
                 self.t_us = m.time_boot_ms * 1000
                 self._streaming = self._startup_wall is not None  # at the rates we asked
                 self._last_gpi_wall = now
-            core.on_autopilot(m)
         return tick
 
     def _tick(self, t_us: int) -> None:
         """Lockstep, autopilot link cut: frame ``t_us`` (the stand-in's autopilot time)
-        without telemetry (see :mod:`cpf_guidance.wire.lockstep`); as the in-process road's
-        companion does."""
+        without telemetry (see :mod:`cpf_guidance.wire.lockstep`): the core's
+        :meth:`~cpf_guidance.companion.core.CompanionCore.no_telemetry`, as on the
+        in-process road."""
         self.ticks += 1
         self._signing_clock(t_us)
-        n = 0
-        if t_us - self.t_us >= int(round(self.opts.autopilot_timeout_s * 1e6)):
-            lost = self.core.autopilot_lost(t_us)
-            n = self._send_coord(t_us, lost.to_neighbours)
-            self._say_state(f"no telemetry for {(t_us - self.t_us) / 1e6:.1f} s of its clock")
+        step = self.core.no_telemetry(t_us)
+        n = self._send_coord(t_us, step.to_neighbours)
+        self._say_state(f"no telemetry for {(t_us - self.t_us) / 1e6:.1f} s of its clock")
         self._answer(t_us, [], n)
 
     def _step(self) -> None:
@@ -616,9 +609,8 @@ class CompanionProcess:
                 if self._held_retry.fire(now):
                     nl.request_missing()
                 return
-            print(f"cpf companion: aircraft {self.aid}: coordination {nl.missing()} missing "
-                  f"after {COORD_GIVE_UP_S:g} s at t = {ft / 1e6:g} s; going on without",
-                  file=sys.stderr)
+            log.warning("aircraft %d: coordination %s missing after %g s at t = %g s; going "
+                        "on without", self.aid, nl.missing(), COORD_GIVE_UP_S, ft / 1e6)
             nl.give_up_missing()
         self._held = self._held_retry = None
         self._take(msgs, now)
@@ -690,7 +682,7 @@ class CompanionProcess:
                 "speed_commands": c.speed_commands, "altitude_commands": c.altitude_commands,
                 "acks": {f"{cmd}:{res}": n for (cmd, res), n in sorted(c.acks.items())},
                 "dropped_before_engage": c.dropped_before_engage,
-                "clock_backwards": self.clock_backwards,
+                "clock_backwards": c.clock_backwards,
                 "invalid_telemetry": c.invalid_telemetry, "ticks": self.ticks,
                 "waiting_clock": c.waiting_clock, "clock_held": c.clock_held,
                 "answers_resent": self.answers_resent, "frame_copies": self.frame_copies,

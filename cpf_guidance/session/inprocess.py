@@ -15,6 +15,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Callable, Protocol
 
+from cpf_guidance.companion.clock import ClockMode
+from cpf_guidance.companion.core import ONBOARD_COMPONENT_ID, CompanionConfig, CompanionCore
 from cpf_guidance.session.bus import InMemoryBus
 from cpf_guidance.core.agent import Agent
 from cpf_guidance.core.types import AutopilotCommand, VehicleEstimate, seconds
@@ -25,6 +27,9 @@ from cpf_guidance.vehicles.unicycle import UnicycleParams, UnicycleState
 from cpf_guidance.vehicles.unicycle_vehicle import UnicycleVehicle
 from cpf_guidance.session.runfolder import RunOutcome, TeamLog, summarize, write_run_folder
 from cpf_guidance.seeding import rng
+from cpf_guidance.standin.aircraft import build_standin
+from cpf_guidance.standin.world import Delivery, StandInWorld, VehicleFailure, vehicle_failure
+from cpf_guidance.wire.codec import LinkCodec
 
 __all__ = ["SimVehicle", "run_inprocess", "make_unicycle_team", "VEHICLE_FACTORIES"]
 
@@ -71,9 +76,6 @@ VEHICLE_FACTORIES: dict[str, Callable[[Mission], dict[int, SimVehicle]]] = {
     "unicycle": make_unicycle_team,
     "jsbsim": _jsbsim_team,
 }
-
-_OUTCOMES = {o.value: o for o in RunOutcome}
-
 
 class Road(enum.Enum):
     """How commands and telemetry travel inside the process."""
@@ -134,12 +136,7 @@ def run_inprocess(mission: Mission, model: str | None = None, out: Path | None =
             if bar is not None and k % 50 == 0:
                 bar.update(50 if k else 1)
             if failed is not None:
-                outcome = _OUTCOMES.get(failed[1], RunOutcome.NUMERICAL_FAILURE)
-                reason = (f"aircraft {failed[0]}: {failed[1]} at "
-                          f"t = {seconds((k + 1) * frame_us):.2f} s")
-                detail = getattr(vehicles[failed[0]], "outcome_detail", None)
-                if detail is not None and detail():
-                    reason += f" ({detail()})"
+                outcome, reason = failed.outcome, failed.reason
                 break
             if stop is not None and stop():
                 outcome = RunOutcome.INTERRUPTED
@@ -210,13 +207,15 @@ def collect_totals(log: TeamLog, aid: int, agent: Agent, shift_us: int = 0) -> N
         log.events[aid] = [replace(e, t_s=e.t_s - shift_s) for e in log.events[aid]]
 
 
-def _advance_all(vehicles, frame_us):
+def _advance_all(vehicles, frame_us, t_us) -> VehicleFailure | None:
     failed = None
     for aid, veh in vehicles.items():
         veh.advance(frame_us)
         why = veh.outcome()
         if why is not None and failed is None:
-            failed = (aid, why)
+            detail = getattr(veh, "outcome_detail", None)
+            failed = vehicle_failure(aid, why, t_us + frame_us,
+                                     detail() if detail is not None else "")
     return failed
 
 
@@ -235,7 +234,7 @@ def _direct_frames(mission, vehicles, agents, bus, log, n_frames, timeline, shif
             _send(bus, timeline, t_us, aid, outgoing)
             veh.apply(cmd)
             log.add(aid, t_s, veh.truth(), agent.status, cmd.altitude_m)
-        yield k, _advance_all(vehicles, frame_us)
+        yield k, _advance_all(vehicles, frame_us, t_us)
 
 
 def _send(bus, timeline, t_us, aid, outgoing) -> None:
@@ -245,81 +244,60 @@ def _send(bus, timeline, t_us, aid, outgoing) -> None:
         bus.send(t_us, aid, outgoing)
 
 
-AUTOPILOT_TIMEOUT_US = 1_000_000  # a companion declares its autopilot lost after 1 s of silence
-
-
 def _autopilot_frames(mission, vehicles, agents, bus, log, n_frames, timeline, shifts):
-    from cpf_guidance.standin.endpoint import PlaneMode
-    from cpf_guidance.wire.codec import LinkCodec
-    from cpf_guidance.companion.core import (
-        ONBOARD_COMPONENT_ID, CompanionConfig, CompanionCore,
-    )
-    from cpf_guidance.companion.clock import ClockMode
-    from cpf_guidance.standin.aircraft import build_standin
-
+    """The stand-in world and the companion cores joined in memory: per frame, what the
+    world sends each companion goes to its core (telemetry, or a tick while the link is
+    cut; nothing once killed), the core's commands go back through bytes (the wire's float32
+    rounding; telemetry is built from already-quantized fields and passes as objects, which
+    is exact), then the world applies them, logs and advances."""
     o = mission.origin
     clock = ClockMode(mission.session.clock)
-    standins = {aid: build_standin(mission, aid, vehicles[aid]) for aid in agents}
+    world = StandInWorld(mission, {aid: build_standin(mission, aid, vehicles[aid])
+                                   for aid in agents})
     cores = {aid: CompanionCore(agents[aid], CompanionConfig(
         aid, mission.guidance.rate_hz, o.lat_deg, o.lon_deg, o.alt_m, clock=clock))
         for aid in agents}
-    # commands go through bytes (the wire's float32 rounding); telemetry messages are built
-    # from already-quantized fields and pass as objects, which is exact
     up = {aid: LinkCodec(aid, ONBOARD_COMPONENT_ID) for aid in agents}
     down = {aid: LinkCodec(aid, 1) for aid in agents}
-    pending: dict[int, list] = {aid: [] for aid in agents}  # news a silent companion missed
-    heard_us = {aid: 0 for aid in agents}
 
-    def to_standin(aid, t_us, msgs, deliver_replies=True):
-        decoded = [m for b in (up[aid].encode(x) for x in msgs)
-                   for m in down[aid].decode_datagram(b).messages]
-        for reply in standins[aid].command(t_us, decoded):
-            if deliver_replies:
-                cores[aid].on_autopilot(reply)
+    def wire(aid, msgs):
+        return [m for b in (up[aid].encode(x) for x in msgs)
+                for m in down[aid].decode_datagram(b).messages]
 
-    for aid in agents:
-        to_standin(aid, 0, cores[aid].startup_messages())
+    world.start({aid: wire(aid, core.startup_messages()) for aid, core in cores.items()})
     try:
-        frame_us = mission.frame_us
         for k in range(n_frames):
-            t_us = k * frame_us
+            t_us = k * world.frame_us
             t_s = seconds(t_us)
             inbox = bus.deliver(t_us)
-            for change in timeline.modes_at(t_us):
-                standins[change.aircraft].set_mode(PlaneMode[change.mode], t_us)
-            for aid in agents:
-                core, standin = cores[aid], standins[aid]
-                telemetry = standin.telemetry(t_us)
-                news = pending[aid] + inbox.get(aid, [])
-                alive = not timeline.killed(aid, t_us)
-                linked = not timeline.link_cut(aid, t_us)
-                step = None
-                if alive and linked:
-                    for m in telemetry:
-                        core.on_autopilot(m)
-                    heard_us[aid] = t_us
-                    ran = core.due_t_us is not None  # else no time base: the news wait
-                    step = core.poll(news if ran else [])
-                    if step is None:
-                        raise RuntimeError(
-                            f"aircraft {aid}: no telemetry for the frame at {t_s} s")
-                    pending[aid] = [] if ran else news
+            world.begin_frame(t_us)
+            status = {}
+            for aid, fo in world.frame_out(t_us).items():
+                core = cores[aid]
+                if fo.kind is Delivery.NOTHING:
+                    continue
+                for m in fo.to_companion:
+                    core.on_autopilot(m)
+                if fo.kind is Delivery.TICK:
+                    step = core.no_telemetry(fo.autopilot_us, inbox.get(aid, []))
                     _send(bus, timeline, t_us, aid, list(step.to_neighbours))
-                    to_standin(aid, t_us, step.to_autopilot)
-                else:
-                    if alive and t_us - heard_us[aid] >= AUTOPILOT_TIMEOUT_US:
-                        lost = core.autopilot_lost(standin.autopilot_us(t_us))
-                        _send(bus, timeline, t_us, aid, list(lost.to_neighbours))
-                    pending[aid] = news if alive else []
-                    to_standin(aid, t_us, [], deliver_replies=False)
-                cmd = standin.last_command
-                log.add(aid, t_s, vehicles[aid].truth(), step.status if step else None,
-                        cmd.altitude_m if cmd is not None else float("nan"))
-            yield k, _advance_all(vehicles, frame_us)
+                    continue
+                step = core.poll(inbox.get(aid, []))
+                if step is None:
+                    raise RuntimeError(f"aircraft {aid}: no telemetry for the frame at {t_s} s")
+                status[aid] = step.status
+                _send(bus, timeline, t_us, aid, list(step.to_neighbours))
+                world.frame_in(aid, wire(aid, step.to_autopilot))
+            world.apply(t_us)
+            rows, failed = world.end_frame(t_us)
+            for aid, row in rows.items():
+                log.add(aid, t_s, row.truth, status.get(aid), row.altitude_cmd_m)
+            yield k, failed
     finally:
         for aid, core in cores.items():
-            log.totals[aid].extra.update(companion_extra(core, standins[aid].boot_us))
-            shifts[aid] = session_shift_us(core, standins[aid].boot_us)
+            boot_us = world.standin(aid).boot_us
+            log.totals[aid].extra.update(companion_extra(core, boot_us))
+            shifts[aid] = session_shift_us(core, boot_us)
 
 
 def clock_outcome(log: TeamLog) -> tuple[RunOutcome, str]:
