@@ -233,6 +233,7 @@ def _folder(path: str | None, option: str) -> Path | None:
 
 def cmd_vehicle(args: argparse.Namespace) -> int:
     from cpf_guidance.standin.process import VehicleOptions, run_vehicle
+    _log_to_stderr("cpf_guidance.standin.process", "cpf vehicle: ")
     mission = load_mission(args.mission, list(args.set or []))
     model = args.model or mission.model.default
     check_model(mission, model)

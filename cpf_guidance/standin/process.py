@@ -3,7 +3,10 @@
 One process hosts the stand-ins of the aircraft it is given (default: all of the mission),
 each a :class:`~cpf_guidance.standin.aircraft.StandIn` (vehicle, autopilot estimation errors,
 ArduPlane-like endpoint) with its own UDP socket on ``aircraft[].link.autopilot_port`` and
-its own system id (the aircraft id). Vehicles come from
+its own system id (the aircraft id). What happens in a frame is the sans-IO
+:class:`~cpf_guidance.standin.world.StandInWorld`'s, the same world ``cpf simulate`` flies on
+its autopilot road; this process only moves it to and from bytes: sockets, the codec and
+signing, tlogs, mirrors, addresses, the lockstep waits and resends, signals. Vehicles come from
 :data:`~cpf_guidance.session.inprocess.VEHICLE_FACTORIES` (unicycle, JSBSim), whatever they are.
 
 Who is talked to, per aircraft:
@@ -36,25 +39,24 @@ companion without acks, a real-time one's with them) ends the run at once, on bo
 (outcome ``lockstep_mismatch``, :mod:`cpf_guidance.wire.lockstep`). The process watches the
 one that started it only with ``exit_with_parent`` (``cpf sitl`` asks it).
 
-The mission's fault timeline (:class:`~cpf_guidance.mission.faults.FaultTimeline`), exactly as the
-in-process autopilot road flies it (:mod:`cpf_guidance.wire.lockstep` has the protocol):
+The mission's fault timeline (:class:`~cpf_guidance.mission.faults.FaultTimeline`), as the
+world applies it (:mod:`cpf_guidance.wire.lockstep` has the protocol):
 - a pilot: ``leave_guided`` switches an aircraft's mode at the first frame at or after its
   time, before its telemetry;
 - ``kill_companion``: from that frame on the companion is sent nothing and waited for no
   more; the stand-in flies on without commands (loiter 3 s later); the kill is reported on
   stdout (``{"kill": id}``) for the session, which stops the process;
 - ``autopilot_link_cut``: for the span the companion's traffic is dropped both ways; in
-  lockstep it gets a ``CPF_LOCKSTEP_TICK`` per frame instead of telemetry, and its ack
-  (with nothing else) is still waited for.
+  lockstep it gets a ``CPF_LOCKSTEP_TICK`` per frame instead of telemetry (the world's
+  :attr:`~cpf_guidance.standin.world.Delivery.TICK`), and its ack (with nothing else) is
+  still waited for; in real time it gets nothing.
 Mirrors (a GCS) still get every aircraft's telemetry.
 """
 
 from __future__ import annotations
 
-import enum
-import math
+import logging
 import select
-import sys
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -63,9 +65,7 @@ from pathlib import Path
 from cpf_guidance.core.rejects import RejectReason
 from cpf_guidance.core.types import seconds
 from cpf_guidance.errors import InputError
-from cpf_guidance.mission.faults import FaultTimeline
 from cpf_guidance.wire import cpfmav
-from cpf_guidance.standin.endpoint import PlaneMode
 from cpf_guidance.wire.codec import LinkCodec
 from cpf_guidance.wire.drops import Datagram, DropPlan, drop_plan_from_env
 from cpf_guidance.wire.lockstep import (
@@ -91,21 +91,14 @@ from cpf_guidance.session.runfolder import RunOutcome
 from cpf_guidance.runtime import JsonLines, ParentWatch, StopSignals
 from cpf_guidance.wire.signing import read_key, signing_config
 from cpf_guidance.standin.aircraft import StandIn, build_standin
+from cpf_guidance.standin.world import Delivery, FrameOut, LinkState, LogRow, StandInWorld
 
-__all__ = ["VehicleOptions", "VehicleWorld", "run_vehicle"]
+__all__ = ["VehicleOptions", "VehicleProcess", "run_vehicle"]
 
-_OUTCOMES = {o.value: o for o in RunOutcome}
 _MAX_LEARNED_PEERS = 4
+log = logging.getLogger(__name__)
 #: Where a lockstep frame's wall time goes (vehicle.json ``phases_s``).
 PHASES = ("telemetry_encode", "send", "wait_companions", "commands", "log_advance")
-
-
-class LinkState(enum.Enum):
-    """An aircraft's companion link at a frame (the mission's fault timeline)."""
-
-    LIVE = "live"
-    CUT = "cut"  # autopilot_link_cut: nothing either way (lockstep: ticks and acks only)
-    KILLED = "killed"  # kill_companion: nothing, no wait, from then on
 
 
 @dataclass(frozen=True)
@@ -128,7 +121,7 @@ class VehicleOptions:
 
 @dataclass
 class Hosted:
-    """One aircraft of the world: its stand-in and its MAVLink face."""
+    """One aircraft's MAVLink face (its stand-in lives in the :class:`StandInWorld`)."""
 
     aid: int
     standin: StandIn
@@ -137,20 +130,16 @@ class Hosted:
     mirrors: list[Address]
     tlog: TlogWriter | None = None
     companion: Address | None = None
-    inbound: list = field(default_factory=list)  # companion messages not yet applied
-    replies: list = field(default_factory=list)  # to send ahead of the next telemetry
+    start_batch: list = field(default_factory=list)  # lockstep: the START datagram's body
     started: bool = False
     acked_us: int = -1
     from_others: Counter = field(default_factory=Counter)
     start_retries: int = 0
     stale_acks: int = 0
-    state: LinkState = LinkState.LIVE
     companion_heard: float = 0.0  # monotonic time of the companion's last datagram
     wrong_address: int = 0  # the companion's identity from another address
     before_start: int = 0  # lockstep: the companion's identity before its START
-    dropped_faults: int = 0  # companion messages dropped by a cut link or after a kill
-    ticks: int = 0
-    killed_at_us: int | None = None
+    ticks: int = 0  # lockstep: CPF_LOCKSTEP_TICK sent in place of telemetry (link cut)
     # lockstep recovery (cpf_guidance.wire.lockstep, "Recovery")
     frame: tuple[list, bytes, Datagram] | None = None  # this frame's datagram to the companion
     retry: Retry | None = None  # when to send it again, the ack still missing
@@ -171,8 +160,9 @@ class Hosted:
              (RejectReason.BEFORE_START, self.before_start)))
 
 
-class VehicleWorld:
-    """The stand-ins of one ``cpf vehicle`` process (see the module docstring)."""
+class VehicleProcess:
+    """The MAVLink faces of one ``cpf vehicle`` process's :class:`StandInWorld` (see the
+    module docstring)."""
 
     def __init__(self, opts: VehicleOptions) -> None:
         from cpf_guidance.session.inprocess import VEHICLE_FACTORIES
@@ -200,8 +190,6 @@ class VehicleWorld:
         for u in mirrors:
             if u.scheme.value != "udpout":
                 raise InputError(f"--gcs {u}: a GCS output is a udpout URL")
-        self.frame_us = m.frame_us
-        self.n_frames = round(m.session.duration_s * 1_000_000 / self.frame_us)
         sec = m.security
         self.signing_epoch = sec.signing_epoch_unix_s
         self._wall0 = time.monotonic()
@@ -212,6 +200,7 @@ class VehicleWorld:
                 raise ValueError("security.sign_autopilot_link needs security.key_file")
             key = read_key(sec.key_file)
         self.hosted: dict[int, Hosted] = {}
+        standins: dict[int, StandIn] = {}
         for aid in ids:
             port = m.aircraft_by_id(aid).link.autopilot_port
             try:
@@ -224,16 +213,17 @@ class VehicleWorld:
             tlog = TlogWriter(opts.tlog_dir / f"autopilot_{aid}.tlog") if opts.tlog_dir else None
             signing = None if key is None else signing_config(
                 key, self.signing_epoch, lockstep=opts.lockstep, now_unix_us=wall0_unix_us)
-            self.hosted[aid] = Hosted(aid, build_standin(m, aid, vehicles[aid]), sock,
-                                      LinkCodec(aid, 1, signing), [u.address for u in mirrors],
-                                      tlog)
-        self.timeline = FaultTimeline(m)
+            standins[aid] = build_standin(m, aid, vehicles[aid])
+            self.hosted[aid] = Hosted(aid, standins[aid], sock, LinkCodec(aid, 1, signing),
+                                      [u.address for u in mirrors], tlog)
+        self.world = StandInWorld(m, standins)
+        self.frame_us = self.world.frame_us
+        self.n_frames = self.world.n_frames
         self.drops: DropPlan | None = drop_plan_from_env() if opts.lockstep else None  # tests
         # receiver → sender → coordination messages sent so far (from the senders' acks)
         self.link_counts: dict[int, dict[int, int]] = {}
         self._kills: list[tuple[int, int]] = []  # (aircraft, t_us) not reported yet
         self.truth_rec: dict = {}
-        self.frames_done = 0
         self.outcome, self.reason = RunOutcome.COMPLETED, ""
         self.mismatched: set[int] = set()  # aircraft whose companion's lockstep is not ours
         self.loop_wall_s = 0.0
@@ -348,20 +338,20 @@ class VehicleWorld:
                 h.companion = addr
             h.companion_heard = time.monotonic()
             if not is_lockstep_ack(last):
-                h.inbound.extend(mine)
+                self.world.frame_in(aid, mine)
                 continue
             body = mine[:-1]
             if not lockstep:
-                h.inbound.extend(m for m in body if not is_lockstep_ack(m))
+                self.world.frame_in(aid, [m for m in body if not is_lockstep_ack(m)])
             elif last.flags & START:
                 if h.started:
                     h.start_retries += 1
                 else:
                     h.started = True
-                    h.inbound.extend(body)
+                    h.start_batch = body
             elif last.time_usec == h.standin.autopilot_us(t_us) and h.acked_us != t_us:
                 h.acked_us = t_us  # the ack names the frame by the stand-in's own clock
-                h.inbound.extend(self._take_counts(h, body))
+                self.world.frame_in(aid, self._take_counts(h, body))
             elif self._is_copy(h, mine, addr, t_us):
                 h.duplicate_answers += 1
             else:
@@ -398,8 +388,7 @@ class VehicleWorld:
                    "datagrams carry no CPF_LOCKSTEP_ACK)" if lockstep else
                    "this vehicle runs in real time, the companion at {} is in lockstep (it "
                    "sends CPF_LOCKSTEP_ACK)").format(f"{addr[0]}:{addr[1]}")
-            print(f"cpf vehicle: aircraft {h.aid}: lockstep mismatch: {why}: {fix}",
-                  file=sys.stderr, flush=True)
+            log.error("aircraft %d: lockstep mismatch: %s: %s", h.aid, why, fix)
         self.outcome = RunOutcome.LOCKSTEP_MISMATCH
         self.reason = f"aircraft {sorted(self.mismatched)}: the companion's lockstep is not " \
                       f"the vehicle's ({'lockstep' if lockstep else 'real time'})"
@@ -450,25 +439,14 @@ class VehicleWorld:
         return h.started if t_us < 0 else h.acked_us == t_us
 
     # ------------------------------------------------------------------ per frame
-    def _pilot(self, t_us: int, report: JsonLines | None = None) -> None:
-        """The mission's faults at this frame: a pilot's mode switch (``leave_guided``),
-        each companion link's state (cut, killed), the signing clocks."""
-        for change in self.timeline.modes_at(t_us):
-            h = self.hosted.get(change.aircraft)
-            if h is not None:
-                h.standin.set_mode(PlaneMode[change.mode], t_us)
-        tl = self.timeline
+    def _pilot(self, t_us: int) -> None:
+        """The world's frame begins (the pilot's mode switches, each companion link's
+        state; the kills kept for :meth:`_report_kills`); the signing clocks move on."""
+        self._kills.extend((aid, t_us) for aid in self.world.begin_frame(t_us))
         sign_t = t_us if self.signing_epoch is not None else int(
             (time.monotonic() - self._wall0) * 1e6)
         for h in self.hosted.values():
             h.codec.advance_signing_clock(sign_t)
-            if h.state is LinkState.KILLED:
-                continue
-            if tl.killed(h.aid, t_us):
-                h.state, h.killed_at_us = LinkState.KILLED, t_us
-                self._kills.append((h.aid, t_us))
-            else:
-                h.state = LinkState.CUT if tl.link_cut(h.aid, t_us) else LinkState.LIVE
 
     def _report_kills(self, report: JsonLines | None) -> None:
         """Tell the session of the companions killed (it stops them). In lockstep after the
@@ -479,71 +457,49 @@ class VehicleWorld:
                 report.now(kill=aid, t_us=t_us)
         self._kills.clear()
 
-    def _frame_datagrams(self, h: Hosted, t_us: int, telemetry: list | None = None
-                         ) -> tuple[bytes, bytes]:
-        """(to the companion, to the mirrors) for frame ``t_us``: its neighbours' changed
-        coordination counts (lockstep), replies, then telemetry; a cut link gets the owed
-        replies and a tick instead; a killed companion nothing."""
-        if telemetry is None:  # always drawn: the streams' schedule goes on
-            telemetry = h.standin.telemetry(t_us)
-        if h.state is LinkState.LIVE:
-            head = [*self._link_counts(h), *h.replies]
-            out = self._encode(h, t_us, head, telemetry)
-            h.frame = ([*head, *telemetry], out[0], Datagram.TELEMETRY)
+    def _frame_datagrams(self, h: Hosted, t_us: int, fo: FrameOut) -> tuple[bytes, bytes]:
+        """(to the companion, to the mirrors) for the world's frame ``fo``: its neighbours'
+        changed coordination counts (lockstep), then what the world sends the companion;
+        on a cut link in lockstep a CPF_LOCKSTEP_TICK in place of the telemetry (in real
+        time nothing); a killed companion nothing."""
+        if fo.kind is Delivery.TELEMETRY:
+            head = [*self._link_counts(h), *fo.replies]
+            out = self._encode(h, t_us, head, list(fo.telemetry))
+            h.frame = ([*head, *fo.telemetry], out[0], Datagram.TELEMETRY)
             return out
-        _, to_mirrors = self._encode(h, t_us, [], telemetry, log=False)
-        if h.state is LinkState.CUT and self.opts.lockstep:
+        _, to_mirrors = self._encode(h, t_us, [], list(fo.to_mirrors), log=False)
+        if fo.kind is Delivery.TICK and self.opts.lockstep:
             h.ticks += 1
-            tick = lockstep_tick(h.standin.autopilot_us(t_us), h.aid)
-            body = [*self._link_counts(h), *h.replies, tick]
+            tick = lockstep_tick(fo.autopilot_us, h.aid)
+            body = [*self._link_counts(h), *fo.replies, tick]
             to_companion, _ = self._encode(h, t_us, body, [])
             h.frame = (body, to_companion, Datagram.TICK)
             return to_companion, to_mirrors
         h.frame = None
         return b"", to_mirrors
 
-    def _apply(self, h: Hosted, t_us: int) -> None:
-        """The companion's commands of frame ``t_us`` (none while cut or killed); the
-        replies wait for the next frame's datagram (dropped while cut or killed)."""
-        if h.state is LinkState.LIVE:
-            h.replies = h.standin.command(t_us, h.inbound)
-        else:
-            h.dropped_faults += len(h.inbound)
-            h.standin.command(t_us, [])
-            h.replies = []
-        h.inbound = []
-
     def _log_and_advance(self, t_us: int) -> bool:
         """Log every aircraft's frame, advance them; False (outcome set) if one failed."""
-        failed = None
-        for h in self.hosted.values():
-            self._record(h, t_us)
-        for h in self.hosted.values():
-            h.standin.advance(self.frame_us)
-            why = h.standin.vehicle.outcome()
-            if why is not None and failed is None:
-                failed = (h.aid, why)
-        self.frames_done += 1
+        rows, failed = self.world.end_frame(t_us)
+        for aid, row in rows.items():
+            self._record(aid, t_us, row)
         if failed is not None:
-            self.outcome = _OUTCOMES.get(failed[1], RunOutcome.NUMERICAL_FAILURE)
-            self.reason = (f"aircraft {failed[0]}: {failed[1]} at t = "
-                           f"{seconds(t_us + self.frame_us):.2f} s")
+            self.outcome, self.reason = failed.outcome, failed.reason
             return False
         return True
 
-    def _record(self, h: Hosted, t_us: int) -> None:
+    def _record(self, aid: int, t_us: int, row: LogRow) -> None:
         if self.opts.log_dir is None:
             return
-        truth = h.standin.vehicle.truth()
-        rec = self.truth_rec.get(h.aid)
+        truth = row.truth
+        rec = self.truth_rec.get(aid)
         if rec is None:
             from cpf_guidance.session.records import RecordWriter
-            rec = self.truth_rec[h.aid] = RecordWriter(
-                self.opts.log_dir / f"truth_{h.aid}.rec", ["t_us", "altitude_cmd_m", *truth],
-                {"aircraft": h.aid})
-        cmd = h.standin.last_command
-        alt = cmd.altitude_m if cmd is not None else math.nan
-        rec.write([float(t_us), alt, *(truth.get(c, math.nan) for c in rec.columns[2:])])
+            rec = self.truth_rec[aid] = RecordWriter(
+                self.opts.log_dir / f"truth_{aid}.rec", ["t_us", "altitude_cmd_m", *truth],
+                {"aircraft": aid})
+        rec.write([float(t_us), row.altitude_cmd_m,
+                   *(truth.get(c, float("nan")) for c in rec.columns[2:])])
 
     # ------------------------------------------------------------------ loops
     def run_lockstep(self, signals: StopSignals, report: JsonLines | None) -> None:
@@ -551,9 +507,7 @@ class VehicleWorld:
         if not self._wait(signals, lambda: all(h.started for h in hosted),
                           self.opts.start_timeout_s, -1, "companion start (CPF_LOCKSTEP_ACK)"):
             return
-        for h in hosted:  # the start-up batches, at t = 0 (as the in-process road does)
-            h.replies = h.standin.command(0, h.inbound)
-            h.inbound = []
+        self.world.start({h.aid: h.start_batch for h in hosted})
         wall0 = time.perf_counter()
         frame = self.frame_us
         try:
@@ -561,16 +515,16 @@ class VehicleWorld:
             for k in range(self.n_frames):
                 p0 = time.perf_counter()
                 t_us = k * frame
-                self._pilot(t_us, report)
+                self._pilot(t_us)
                 # every datagram first, then the sends back to back: a send wakes a
                 # companion, which may take this core; the others should be on their way
-                out = [self._frame_datagrams(h, t_us) for h in hosted]
+                frame_out = self.world.frame_out(t_us)
+                out = [self._frame_datagrams(h, t_us, frame_out[h.aid]) for h in hosted]
                 p1 = time.perf_counter()
                 for h, datagrams in zip(hosted, out):
                     self._transmit(h, datagrams)
-                    h.replies = []
                 p2 = time.perf_counter()
-                waited = [h for h in hosted if h.state is not LinkState.KILLED]
+                waited = [h for h in hosted if self.world.state(h.aid) is not LinkState.KILLED]
                 if not self._wait(signals, lambda t=t_us, w=waited: all(h.acked_us == t
                                                                         for h in w),
                                   self.opts.lockstep_timeout_s, t_us,
@@ -580,8 +534,7 @@ class VehicleWorld:
                 if self._kills:
                     self._report_kills(report)
                 p3 = time.perf_counter()
-                for h in hosted:
-                    self._apply(h, t_us)
+                self.world.apply(t_us)
                 p4 = time.perf_counter()
                 if not self._log_and_advance(t_us):
                     return
@@ -609,17 +562,17 @@ class VehicleWorld:
         try:
             for k in range(self.n_frames):
                 t_us = k * frame
-                self._pilot(t_us, report)
+                self._pilot(t_us)
                 if self._kills:
                     self._report_kills(report)
                 for h in hosted:
                     self._receive(h, t_us)
                     if self.mismatched:
                         return
-                    telemetry = h.standin.telemetry(t_us)
-                    self._apply(h, t_us)  # what arrived since; replies go out at once
-                    self._transmit(h, self._frame_datagrams(h, t_us, telemetry))
-                    h.replies = []
+                self.world.apply(t_us)  # what arrived since; replies go out at once
+                frame_out = self.world.frame_out(t_us)
+                for h in hosted:
+                    self._transmit(h, self._frame_datagrams(h, t_us, frame_out[h.aid]))
                 if not self._log_and_advance(t_us):
                     return
                 if report is not None:
@@ -649,7 +602,7 @@ class VehicleWorld:
     def result(self) -> dict:
         out = {
             "outcome": self.outcome.value, "reason": self.reason, "model": self.opts.model,
-            "lockstep": self.opts.lockstep, "frames": self.frames_done,
+            "lockstep": self.opts.lockstep, "frames": self.world.frames_done,
             "frames_planned": self.n_frames, "frame_us": self.frame_us,
             "loop_wall_s": self.loop_wall_s, "overruns": self.overruns, "aircraft": {},
             "phases_s": dict(zip(PHASES, self.phases_s)),
@@ -670,8 +623,9 @@ class VehicleWorld:
                 "duplicate_answers": h.duplicate_answers,
                 "link_rejects": h.codec.counters.rejects_by_reason(),
                 "rejects": h.rejects_by_reason(), "wrong_address": h.wrong_address,
-                "dropped_by_faults": h.dropped_faults, "ticks": h.ticks,
-                "killed_at_s": None if h.killed_at_us is None else seconds(h.killed_at_us),
+                "dropped_by_faults": self.world.dropped_by_faults(h.aid), "ticks": h.ticks,
+                "killed_at_s": None if (k := self.world.killed_at_us(h.aid)) is None
+                else seconds(k),
                 "signed": h.codec.signing is not None,
                 "kernel_drops": h.sock.kernel_drops(), "rcvbuf_bytes": h.sock.rcvbuf_bytes,
             }
@@ -692,7 +646,7 @@ def run_vehicle(opts: VehicleOptions) -> int:
     disagree), 1 any other early end."""
     from cpf_guidance.session.records import write_json
 
-    world = VehicleWorld(opts)  # bad input raises here, before any signal handler is set
+    world = VehicleProcess(opts)  # bad input raises here, before any signal handler is set
     signals = StopSignals()
     report = JsonLines() if opts.report_json else None
     try:
@@ -708,7 +662,7 @@ def run_vehicle(opts: VehicleOptions) -> int:
             write_json(opts.log_dir / "vehicle.json", world.result())
         world.close()
     if report is not None:
-        report.now(done=world.outcome.value, frames=world.frames_done)
+        report.now(done=world.outcome.value, frames=world.world.frames_done)
     if world.outcome is RunOutcome.COMPLETED:
         return 0
     return 2 if world.outcome is RunOutcome.LOCKSTEP_MISMATCH else 1

@@ -32,7 +32,9 @@ A frame at t_k, in this order:
    ends the run with :func:`vehicle_failure`'s outcome and reason.
 
 The start-up batch (a companion's stream requests, sent before any frame) is taken at
-t = 0 by :meth:`StandInWorld.start`; its replies go out with frame 0.
+t = 0 by :meth:`StandInWorld.start`, before frame 0's telemetry: what that step of the
+endpoint gives (the acks, then the streams due at t = 0 at the rates just asked for) goes
+to the companion with frame 0, as replies; frame 0's own telemetry is then what is left due.
 """
 
 from __future__ import annotations
@@ -178,8 +180,8 @@ class StandInWorld:
 
     # ------------------------------------------------------------------ the frame
     def start(self, batches: Mapping[int, Iterable[cpfmav.MAVLink_message]]) -> None:
-        """Each companion's start-up batch, taken at t = 0 before frame 0; the replies go
-        out with frame 0."""
+        """Each companion's start-up batch, taken at t = 0 before frame 0; what the
+        endpoint gives for it goes out with frame 0 (see the module)."""
         for aid, batch in batches.items():
             a = self._air[aid]
             a.replies = a.standin.command(0, list(batch))
