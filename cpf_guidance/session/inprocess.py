@@ -28,7 +28,7 @@ from cpf_guidance.vehicles.unicycle_vehicle import UnicycleVehicle
 from cpf_guidance.session.runfolder import RunOutcome, TeamLog, summarize, write_run_folder
 from cpf_guidance.seeding import rng
 from cpf_guidance.standin.aircraft import build_standin
-from cpf_guidance.standin.world import Delivery, StandInWorld, VehicleFailure, vehicle_failure
+from cpf_guidance.standin.world import Delivery, StandInWorld, advance_all, failure_of
 from cpf_guidance.wire.codec import LinkCodec
 
 __all__ = ["SimVehicle", "run_inprocess", "make_unicycle_team", "VEHICLE_FACTORIES"]
@@ -207,16 +207,7 @@ def collect_totals(log: TeamLog, aid: int, agent: Agent, shift_us: int = 0) -> N
         log.events[aid] = [replace(e, t_s=e.t_s - shift_s) for e in log.events[aid]]
 
 
-def _advance_all(vehicles, frame_us, t_us) -> VehicleFailure | None:
-    failed = None
-    for aid, veh in vehicles.items():
-        veh.advance(frame_us)
-        why = veh.outcome()
-        if why is not None and failed is None:
-            detail = getattr(veh, "outcome_detail", None)
-            failed = vehicle_failure(aid, why, t_us + frame_us,
-                                     detail() if detail is not None else "")
-    return failed
+_advance_all = advance_all  # (a module name: tests interrupt the direct road here)
 
 
 def _direct_frames(mission, vehicles, agents, bus, log, n_frames, timeline, shifts):
@@ -234,7 +225,9 @@ def _direct_frames(mission, vehicles, agents, bus, log, n_frames, timeline, shif
             _send(bus, timeline, t_us, aid, outgoing)
             veh.apply(cmd)
             log.add(aid, t_s, veh.truth(), agent.status, cmd.altitude_m)
-        yield k, _advance_all(vehicles, frame_us, t_us)
+        failed = _advance_all(vehicles, frame_us)
+        yield k, None if failed is None else failure_of(failed, vehicles[failed],
+                                                        t_us + frame_us)
 
 
 def _send(bus, timeline, t_us, aid, outgoing) -> None:

@@ -43,6 +43,7 @@ import enum
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from cpf_guidance.core.types import seconds
 from cpf_guidance.mission import Mission
@@ -53,7 +54,7 @@ from cpf_guidance.standin.endpoint import PlaneMode
 from cpf_guidance.wire import cpfmav
 
 __all__ = ["LinkState", "Delivery", "FrameOut", "LogRow", "VehicleFailure", "StandInWorld",
-           "vehicle_failure"]
+           "advance_all", "failure_of", "vehicle_failure"]
 
 Messages = tuple[cpfmav.MAVLink_message, ...]
 
@@ -130,6 +131,31 @@ def vehicle_failure(aid: int, why: str, t_us: int, detail: str = "") -> VehicleF
     if detail:
         reason += f" ({detail})"
     return VehicleFailure(aid, _OUTCOMES.get(why, RunOutcome.NUMERICAL_FAILURE), reason)
+
+
+class _Flown(Protocol):
+    def advance(self, duration_us: int) -> None: ...
+
+    def outcome(self) -> str | None: ...
+
+
+def advance_all(vehicles: Mapping[int, _Flown], frame_us: int) -> int | None:
+    """Advance every vehicle by one frame (in the mapping's order); the id of the first that
+    failed (its ``outcome()`` is not None), None if none did."""
+    failed = None
+    for aid, veh in vehicles.items():
+        veh.advance(frame_us)
+        if failed is None and veh.outcome() is not None:
+            failed = aid
+    return failed
+
+
+def failure_of(aid: int, vehicle: _Flown, t_us: int) -> VehicleFailure:
+    """:func:`vehicle_failure` of a failed vehicle: its ``outcome()``, and its
+    ``outcome_detail()`` when it has one."""
+    detail = getattr(vehicle, "outcome_detail", None)
+    return vehicle_failure(aid, vehicle.outcome() or "", t_us,
+                           detail() if detail is not None else "")
 
 
 @dataclass
@@ -252,13 +278,9 @@ class StandInWorld:
             cmd = a.standin.last_command
             rows[aid] = LogRow(a.standin.vehicle.truth(),
                                cmd.altitude_m if cmd is not None else math.nan)
-        failed = None
-        for aid, a in self._air.items():
-            a.standin.advance(self.frame_us)
-            why = a.standin.vehicle.outcome()
-            if why is not None and failed is None:
-                detail = getattr(a.standin.vehicle, "outcome_detail", None)
-                failed = vehicle_failure(aid, why, t_us + self.frame_us,
-                                         detail() if detail is not None else "")
+        vehicles = {aid: a.standin.vehicle for aid, a in self._air.items()}
+        failed = advance_all(vehicles, self.frame_us)
         self.frames_done += 1
-        return rows, failed
+        if failed is None:
+            return rows, None
+        return rows, failure_of(failed, vehicles[failed], t_us + self.frame_us)
