@@ -228,6 +228,11 @@ class CompanionCore:
         return True
 
     @property
+    def autopilot_mode(self) -> int | None:
+        """The custom_mode of the autopilot's last HEARTBEAT (None before any)."""
+        return self._mode
+
+    @property
     def heard_autopilot_us(self) -> int | None:
         """Autopilot time (µs, time_boot_ms · 1000) of the last telemetry taken (None
         before any)."""

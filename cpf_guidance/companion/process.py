@@ -120,7 +120,6 @@ __all__ = [
 ]
 
 _GPI = cpfmav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
-_HEARTBEAT = cpfmav.MAVLINK_MSG_ID_HEARTBEAT
 log = logging.getLogger(__name__)
 
 
@@ -348,7 +347,6 @@ class CompanionProcess:
         self.report = JsonLines() if opts.report_json else None
         self.t_us = 0  # the autopilot's time as last seen
         self._said_state = EngageState.WAITING_TELEMETRY  # the state last said on stderr
-        self._autopilot_mode: int | None = None  # its HEARTBEAT's custom_mode
         self.mismatch: bool | None = None  # a stand-in said it runs in lockstep (or not)
         self._status_seq = 0
         self._next_status = 0.0  # monotonic time of the next status file write
@@ -461,13 +459,11 @@ class CompanionProcess:
                 if self.opts.lockstep:
                     tick = int(m.time_usec)
                 continue
-            if m.get_msgId() == _HEARTBEAT:
-                self._autopilot_mode = int(m.custom_mode)
             standin_lockstep = mismatch_from(m)
             if standin_lockstep is not None and standin_lockstep != self.opts.lockstep:
                 self.mismatch = standin_lockstep
-            if core.on_autopilot(m) and m.get_msgId() == _GPI:
-                self.t_us = m.time_boot_ms * 1000
+            if core.on_autopilot(m) and m.get_msgId() == _GPI:  # taken (time did not go back)
+                self.t_us = core.heard_autopilot_us
                 self._streaming = self._startup_wall is not None  # at the rates we asked
                 self._last_gpi_wall = now
         return tick
@@ -541,7 +537,7 @@ class CompanionProcess:
         log.info("aircraft %d: %s", self.aid, line)
 
     def _mode_name(self) -> str:
-        mode = self._autopilot_mode
+        mode = self.core.autopilot_mode
         if mode is None:
             return "unknown"
         try:
