@@ -119,9 +119,6 @@ class VehicleFailure:
     reason: str
 
 
-_OUTCOMES = {o.value: o for o in RunOutcome}
-
-
 def vehicle_failure(aid: int, why: str, t_us: int, detail: str = "") -> VehicleFailure:
     """The outcome of vehicle ``aid`` failing with ``why`` (a :class:`RunOutcome` value; an
     unknown one counts as NUMERICAL_FAILURE) at session time ``t_us`` (µs: the end of the
@@ -130,7 +127,11 @@ def vehicle_failure(aid: int, why: str, t_us: int, detail: str = "") -> VehicleF
     reason = f"aircraft {aid}: {why} at t = {seconds(t_us):.2f} s"
     if detail:
         reason += f" ({detail})"
-    return VehicleFailure(aid, _OUTCOMES.get(why, RunOutcome.NUMERICAL_FAILURE), reason)
+    try:
+        outcome = RunOutcome(why)
+    except ValueError:
+        outcome = RunOutcome.NUMERICAL_FAILURE
+    return VehicleFailure(aid, outcome, reason)
 
 
 class _Flown(Protocol):
