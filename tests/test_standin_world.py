@@ -206,6 +206,7 @@ def test_no_telemetry_before_any_counts_from_the_first_such_frame():
         is EngageState.WAITING_TELEMETRY
     assert core.no_telemetry(5_000_000 + AUTOPILOT_TIMEOUT_US).state \
         is EngageState.AUTOPILOT_LOST
+    assert core.heard_autopilot_us is None  # nothing was heard
 
 
 def _news(sender, t_s):
@@ -228,7 +229,7 @@ def test_news_without_a_step_is_held_and_given_first_to_the_next_step(monkeypatc
     early, late = _news(2, 0.0), _news(3, 0.0)
     assert core.poll([early]) is None  # nothing due yet: held, not lost
     step = core.no_telemetry(0, [late])  # a tick: held too
-    assert step.to_autopilot == () and step.t_us == 0
+    assert step.to_autopilot == step.to_neighbours == () and step.t_us is None
     for msg in fo.to_companion:
         core.on_autopilot(msg)
     step = core.poll([])

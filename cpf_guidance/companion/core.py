@@ -176,6 +176,7 @@ class CompanionCore:
         self._sent_altitude: float | None = None
         self._ever_engaged = False
         self._heard_us: int | None = None  # autopilot µs of the last telemetry taken
+        self._unheard_from_us: int | None = None  # first frame without telemetry, none heard
         self._held_news: list[CoordMessage] = []  # news no step has taken yet
 
     # ---------------------------------------------------------------- start
@@ -246,12 +247,15 @@ class CompanionCore:
         is :data:`AUTOPILOT_TIMEOUT_US` past the last telemetry (past the first such frame
         if none ever came), the autopilot is lost: see :meth:`autopilot_lost`."""
         self._held_news.extend(inbox)
-        if self._heard_us is None:
-            self._heard_us = autopilot_us
-        if autopilot_us - self._heard_us >= AUTOPILOT_TIMEOUT_US:
+        if self._heard_us is not None:
+            since = self._heard_us
+        else:
+            if self._unheard_from_us is None:
+                self._unheard_from_us = autopilot_us
+            since = self._unheard_from_us
+        if autopilot_us - since >= AUTOPILOT_TIMEOUT_US:
             return self.autopilot_lost(autopilot_us)
-        return CompanionStep(self.clock.guidance_us(autopilot_us), (), (), None, self.state,
-                             autopilot_us)
+        return CompanionStep(None, (), (), None, self.state, autopilot_us)  # no guidance
 
     def autopilot_lost(self, autopilot_us: int) -> CompanionStep:
         """Nothing from the autopilot for too long (``autopilot_us``: the autopilot time
