@@ -69,7 +69,7 @@ def check_model(mission, model: str) -> None:
     if model != "jsbsim":
         return
     from cpf_guidance.mission import airframe_spec
-    from cpf_guidance.vehicles.airframes import available_airframes, load_airframe
+    from cpf_guidance.mission.airframes import available_airframes, load_airframe
 
     without: dict[str, list[int]] = {}
     for a in mission.aircraft:
@@ -150,7 +150,7 @@ def _finish(args: argparse.Namespace, summary: dict) -> int:
     if not args.quiet:
         _print_summary(summary)
         print(f"  run folder: {args.out}")
-    from cpf_guidance.session.runfolder import RunOutcome
+    from cpf_guidance.results import RunOutcome
     return EXIT_OK if RunOutcome.of(summary) is RunOutcome.COMPLETED else EXIT_RUN_FAILED
 
 

@@ -16,7 +16,7 @@ from cpf_guidance.companion.clock import ClockMode
 from cpf_guidance.core.types import CoordUpdate, MessageKind
 from cpf_guidance.mission import build_agent_params, load_mission
 from cpf_guidance.vehicles.unicycle_vehicle import make_unicycle_team
-from cpf_guidance.session.runfolder import RunOutcome
+from cpf_guidance.results import RunOutcome
 from cpf_guidance.standin.aircraft import build_standin
 from cpf_guidance.standin.endpoint import PlaneMode
 from cpf_guidance.standin.world import Delivery, LinkState, StandInWorld, vehicle_failure

@@ -25,7 +25,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cpf_guidance.vehicles.airframes import AirframeSpec, load_airframe  # noqa: E402
+from cpf_guidance.mission.airframes import AirframeSpec, load_airframe  # noqa: E402
 from cpf_guidance.core.geodesy import GeodeticOrigin, StartState  # noqa: E402
 from cpf_guidance.vehicles.jsbsim import JsbsimAircraft, TrimError  # noqa: E402
 

@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jsbsim  # noqa: E402
 
-from cpf_guidance.vehicles.airframes import load_airframe  # noqa: E402
+from cpf_guidance.mission.airframes import load_airframe  # noqa: E402
 from cpf_guidance.core.geodesy import GeodeticOrigin, StartState  # noqa: E402
 from cpf_guidance.vehicles.jsbsim import JsbsimAircraft  # noqa: E402
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cpf_guidance.vehicles.airframes import load_airframe  # noqa: E402
+from cpf_guidance.mission.airframes import load_airframe  # noqa: E402
 from cpf_guidance.core.geodesy import GeodeticOrigin, StartState  # noqa: E402
 from cpf_guidance.vehicles.jsbsim import JsbsimAircraft  # noqa: E402
 from cpf_guidance.vehicles.loop_checks import (  # noqa: E402

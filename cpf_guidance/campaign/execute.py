@@ -44,7 +44,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cpf_guidance.campaign.expand import RUN_FORMAT, CampaignPlan, RunSpec
-from cpf_guidance.session.runfolder import RunOutcome
+from cpf_guidance.results import RunOutcome
+from cpf_guidance.mission import parse_mission
+from cpf_guidance.session.inprocess import run_inprocess
+from cpf_guidance.session.runfolder import aircraft_formation
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -113,8 +116,6 @@ def _task_payload(run: RunSpec, plan: CampaignPlan) -> dict[str, Any]:
 def _bands_csv(log: Any) -> bytes:
     """The aircraft's spread (truth), the θ spread and the worst |cross-track| against time,
     at most BANDS_POINTS rows."""
-    from cpf_guidance.session.runfolder import aircraft_formation
-
     header = "t_s,aircraft_spread_m,theta_spread_m,cross_track_abs_max_m"
     ids = [a.id for a in log.mission.aircraft]
     n = min((log.frames(i) for i in ids), default=0)
@@ -140,9 +141,6 @@ def execute_run(task: dict[str, Any]) -> dict[str, Any]:
     Never raises for a failure of the run itself: an exception comes back as ``error``
     (type, message, traceback) with whatever the run wrote.
     """
-    from cpf_guidance.mission import parse_mission
-    from cpf_guidance.session.inprocess import run_inprocess
-
     t0 = time.perf_counter()
     result: dict[str, Any] = {"key": task["key"], "summary": None, "error": None, "files": {},
                               "host": socket.gethostname(), "pid": os.getpid()}

@@ -42,11 +42,10 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass, field
 
+from cpf_guidance.core.types import TEAM_EPOCH_UNIX_US
+
 __all__ = ["ClockMode", "TEAM_EPOCH_UNIX_US", "JUMP_US", "ClockCounters", "TeamClock"]
 
-#: 2020-01-01T00:00:00Z in UNIX µs: t = 0 of the ``unix`` time base. Every companion of a
-#: team must use the same epoch (it is a constant of the code, not a setting, for that).
-TEAM_EPOCH_UNIX_US = 1_577_836_800_000_000
 
 #: A learnt UNIX time of boot that moves by more than this is re-adopted (counted).
 JUMP_US = 1_000_000

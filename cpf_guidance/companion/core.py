@@ -55,7 +55,7 @@ from dataclasses import dataclass, field, replace
 
 from cpf_guidance.core.agent import Agent, AgentStatus
 from cpf_guidance.core.atmosphere import eas2tas_isa
-from cpf_guidance.core.types import CoordMessage, Outbound
+from cpf_guidance.core.types import CoordMessage, Outbound, seconds
 from cpf_guidance.wire import cpfmav
 from cpf_guidance.wire.codec import (
     guided_change_altitude, guided_change_speed, set_attitude_target_roll, set_message_interval,
@@ -398,3 +398,22 @@ class CompanionCore:
             self.counters.altitude_commands += 1
         return CompanionStep(t_us, tuple(to_ap), tuple(out), self.agent.status, self.state,
                             ap_us)
+
+    def session_shift_us(self, boot_us: int = 0) -> int:
+        """Guidance time minus session time (µs) of this core when its autopilot booted
+        ``boot_us`` before the session: its clock's offset plus the boot time (0 when every
+        clock is the session's; 0 as well for a unix clock whose UNIX time at t = 0 is the
+        team epoch). A clock never learnt counts as the autopilot's."""
+        off = self.clock.offset_us
+        return (off if off is not None else 0) + boot_us
+
+    def report(self, boot_us: int = 0) -> dict:
+        """This companion's per-aircraft summary entries (both roads report the same); times
+        in session time (autopilot time minus the autopilot's ``boot_us``)."""
+        c = self.counters
+        return {"autopilot_lost_s": [seconds(t - boot_us) for t in c.autopilot_lost],
+                "autopilot_back_s": [seconds(t - boot_us) for t in c.autopilot_back],
+                "speed_commands": c.speed_commands,
+                "final_state": self.state.value,
+                "clock": {**self.clock.report(), "waiting_frames": c.waiting_clock,
+                          "held_frames": c.clock_held}}

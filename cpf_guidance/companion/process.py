@@ -90,7 +90,7 @@ from cpf_guidance.companion.core import (
     CompanionCore,
     EngageState,
 )
-from cpf_guidance.standin.endpoint import PlaneMode
+from cpf_guidance.wire.arduplane import PlaneMode
 from cpf_guidance.wire.drops import Datagram, DropPlan, drop_plan_from_env
 from cpf_guidance.wire.lockstep import (
     COORD_GIVE_UP_S,
@@ -107,7 +107,15 @@ from cpf_guidance.companion.neighbours import NeighbourLink
 from cpf_guidance.companion.clock import ClockMode
 from cpf_guidance.wire.udp import Address, LinkUrl, Scheme, TlogWriter
 from cpf_guidance.mission import Mission, build_agent_params, mission_graph, standin_boot_us
-from cpf_guidance.session.runfolder import TeamLog
+from cpf_guidance.records import (
+    STATUS_COLUMNS,
+    RecordWriter,
+    events_to_json,
+    status_row,
+    totals_to_json,
+    write_json,
+)
+from cpf_guidance.results import agent_totals
 from cpf_guidance.runtime import JsonLines, ParentWatch, StopSignals
 from cpf_guidance.wire.signing import read_key, signing_config
 
@@ -341,7 +349,6 @@ class CompanionProcess:
         self.ticks = 0
         self.status = None
         if opts.log_dir is not None:
-            from cpf_guidance.session.records import STATUS_COLUMNS, RecordWriter
             self.status = RecordWriter(opts.log_dir / f"status_{aid}.rec", STATUS_COLUMNS,
                                        {"aircraft": aid})
         self.report = JsonLines() if opts.report_json else None
@@ -489,7 +496,6 @@ class CompanionProcess:
         step = core.poll(inbox)
         assert step is not None
         if self.status is not None:
-            from cpf_guidance.session.records import status_row
             self.status.write(status_row(self._session_us(ap_us), step.status))
         self._say_state()
         self._signing_clock(ap_us)
@@ -549,7 +555,6 @@ class CompanionProcess:
         """The status file (``companion_<id>.json``: :meth:`result`), atomically."""
         if self.opts.log_dir is None:
             return
-        from cpf_guidance.session.records import write_json
         self._status_seq += 1
         write_json(self.opts.log_dir / f"companion_{self.aid}.json", self.result(final))
 
@@ -656,11 +661,7 @@ class CompanionProcess:
     def result(self, final: bool = True) -> dict:
         """The companion's status: counters, events, links (``final``: its end-of-run
         result; else a status written while it runs)."""
-        from cpf_guidance.session.inprocess import collect_totals, companion_extra, session_shift_us
-        from cpf_guidance.session.records import events_to_json, totals_to_json
-
-        log = TeamLog(self.opts.mission)
-        collect_totals(log, self.aid, self.agent, session_shift_us(self.core, self.boot_us))
+        totals, events = agent_totals(self.agent, self.core.session_shift_us(self.boot_us))
         c = self.core.counters
         ap, nl = self.autopilot, self.neighbours
         return {
@@ -670,9 +671,9 @@ class CompanionProcess:
             "status_seq": self._status_seq,
             "stopped_by": self.stopped_by,
             "state": self.core.state.value,
-            "totals": totals_to_json(log.totals[self.aid]),
-            "extra": companion_extra(self.core, self.boot_us),
-            "events": events_to_json(log.events[self.aid]),
+            "totals": totals_to_json(totals),
+            "extra": self.core.report(self.boot_us),
+            "events": events_to_json(events),
             "companion": {
                 "steps": c.steps, "roll_commands": c.roll_commands,
                 "speed_commands": c.speed_commands, "altitude_commands": c.altitude_commands,

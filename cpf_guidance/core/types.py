@@ -20,6 +20,7 @@ from dataclasses import dataclass
 __all__ = [
     "seconds",
     "micros",
+    "TEAM_EPOCH_UNIX_US",
     "VehicleEstimate",
     "course_over_ground_rad",
     "AutopilotCommand",
@@ -33,6 +34,11 @@ __all__ = [
 ]
 
 G_MPS2 = 9.80665
+
+#: 2020-01-01T00:00:00Z in UNIX µs: t = 0 of the ``unix`` time base (companion/clock.py)
+#: and of the mission's stand-in GPS clocks. Every companion of a team must use the same
+#: epoch: it is a constant of the code, not a setting, for that.
+TEAM_EPOCH_UNIX_US = 1_577_836_800_000_000
 
 
 def seconds(t_us: int) -> float:

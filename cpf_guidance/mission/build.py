@@ -20,7 +20,7 @@ from cpf_guidance.mission.schema import (
     CirclePath, CompositeSpec, LawnmowerPath, LinePath, LineSegment, Mission, RacetrackPath,
     PathSpec, Topology,
 )
-from cpf_guidance.vehicles.airframes import AirframeSpec, load_airframe
+from cpf_guidance.mission.airframes import AirframeSpec, load_airframe
 
 __all__ = [
     "reference_path", "aircraft_path", "mission_graph", "airframe_spec", "airframe_limits",
@@ -81,7 +81,7 @@ _UNICYCLE_LIMITS = {"bank_limit_deg": 60.0, "airspeed_min_mps": 1.0, "airspeed_m
 
 
 def airframe_spec(mission: Mission, aid: int) -> AirframeSpec:
-    """The :class:`~cpf_guidance.vehicles.airframes.AirframeSpec` of aircraft ``aid``, with the
+    """The :class:`~cpf_guidance.mission.airframes.AirframeSpec` of aircraft ``aid``, with the
     mission's ``airframe_overrides`` applied (ValueError names a bad override)."""
     a = mission.aircraft_by_id(aid)
     spec = load_airframe(a.airframe)

@@ -14,7 +14,7 @@ from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from cpf_guidance.companion.clock import TEAM_EPOCH_UNIX_US
+from cpf_guidance.core.types import TEAM_EPOCH_UNIX_US
 
 __all__ = [
     "Origin", "LinePath", "CirclePath", "RacetrackPath", "LawnmowerPath", "LineSegment",

@@ -60,11 +60,12 @@ import numpy as np
 from cpf_guidance.core.atmosphere import eas2tas_isa
 from cpf_guidance.mission.faults import FaultTimeline
 from cpf_guidance.core.geodesy import tangent_plane
-from cpf_guidance.standin.endpoint import PlaneMode
+from cpf_guidance.wire.arduplane import PlaneMode
 from cpf_guidance.wire.udp import find_free_udp_ports
 from cpf_guidance.mission import FaultKind, Mission, airframe_limits
-from cpf_guidance.session.runfolder import RunOutcome, TeamLog, summarize, write_run_folder
-from cpf_guidance.session import records as R
+from cpf_guidance.results import RunOutcome
+from cpf_guidance.session.runfolder import TeamLog, summarize, write_run_folder
+from cpf_guidance import records as R
 from cpf_guidance.session.sitl import (
     _Child,
     _Interrupted,

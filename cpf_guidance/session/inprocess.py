@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import enum
 import time
-from dataclasses import replace
 from pathlib import Path
 from typing import Callable
 
@@ -22,7 +21,8 @@ from cpf_guidance.core.types import seconds
 from cpf_guidance.mission.faults import FaultTimeline, network_faults
 from cpf_guidance.mission import Mission, MissionError, Problem, build_agent_params
 from cpf_guidance.vehicles.teams import VEHICLE_FACTORIES
-from cpf_guidance.session.runfolder import RunOutcome, TeamLog, summarize, write_run_folder
+from cpf_guidance.results import RunOutcome, agent_totals
+from cpf_guidance.session.runfolder import TeamLog, summarize, write_run_folder
 from cpf_guidance.standin.aircraft import build_standin
 from cpf_guidance.standin.world import Delivery, StandInWorld, advance_all, failure_of
 from cpf_guidance.wire.codec import LinkCodec
@@ -130,34 +130,12 @@ def bus_for(mission: Mission) -> InMemoryBus:
     return InMemoryBus(mission.frame_us, network=network_faults(mission))
 
 
-def session_shift_us(core, boot_us: int = 0) -> int:
-    """Guidance time minus session time (µs) of a companion core whose stand-in booted
-    ``boot_us`` before the session: its clock's offset plus the boot time (0 when every
-    clock is the session's; 0 as well for a unix clock whose UNIX time at t = 0 is the team
-    epoch). A clock never learnt counts as the autopilot's."""
-    off = core.clock.offset_us
-    return (off if off is not None else 0) + boot_us
-
-
 def collect_totals(log: TeamLog, aid: int, agent: Agent, shift_us: int = 0) -> None:
     """Copy an agent's counters and events into the run log (both transports use it); the
     agent's times (its guidance clock) are moved back by ``shift_us`` into session time."""
-    c = agent.coord.counters
-    tot = log.totals[aid]
-    tot.events, tot.refreshes = c.events, c.refreshes
-    tot.messages_sent, tot.messages_received = c.messages_sent, c.messages_received
-    tot.exchanges = c.exchanges
-    tot.rejected_by_reason = agent.rejected
-    tot.messages_rejected = sum(tot.rejected_by_reason.values())
-    tot.roll_saturated_s = agent.roll_saturated_s
-    tot.airspeed_saturated_s = agent.airspeed_saturated_s
-    tot.vr_saturated_s = c.vr_saturated_s
-    tot.dropped = list(c.dropped)
-    log.events[aid] = list(agent.coord.events)
-    if shift_us:
-        shift_s = shift_us / 1e6
-        tot.dropped = [(t - shift_s, j, why) for t, j, why in tot.dropped]
-        log.events[aid] = [replace(e, t_s=e.t_s - shift_s) for e in log.events[aid]]
+    tot, log.events[aid] = agent_totals(agent, shift_us)
+    tot.extra = log.totals[aid].extra
+    log.totals[aid] = tot
 
 
 _advance_all = advance_all  # (a module name: tests interrupt the direct road here)
@@ -242,8 +220,8 @@ def _autopilot_frames(mission, vehicles, agents, bus, log, n_frames, timeline, s
     finally:
         for aid, core in cores.items():
             boot_us = world.standin(aid).boot_us
-            log.totals[aid].extra.update(companion_extra(core, boot_us))
-            shifts[aid] = session_shift_us(core, boot_us)
+            log.totals[aid].extra.update(core.report(boot_us))
+            shifts[aid] = core.session_shift_us(boot_us)
 
 
 def clock_outcome(log: TeamLog) -> tuple[RunOutcome, str]:
@@ -258,15 +236,3 @@ def clock_outcome(log: TeamLog) -> tuple[RunOutcome, str]:
     return RunOutcome.NO_CLOCK, (
         f"aircraft {', '.join(map(str, never))}: clock unix, but no UNIX time from the "
         f"autopilot for the whole run (SYSTEM_TIME without GPS time): never flew")
-
-
-def companion_extra(core, boot_us: int = 0) -> dict:
-    """A companion core's per-aircraft summary entries (the SITL's companions report the
-    same); times in session time (autopilot time minus the stand-in's ``boot_us``)."""
-    c = core.counters
-    return {"autopilot_lost_s": [seconds(t - boot_us) for t in c.autopilot_lost],
-            "autopilot_back_s": [seconds(t - boot_us) for t in c.autopilot_back],
-            "speed_commands": c.speed_commands,
-            "final_state": core.state.value,
-            "clock": {**core.clock.report(), "waiting_frames": c.waiting_clock,
-                      "held_frames": c.clock_held}}

@@ -24,6 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from cpf_guidance.session.runfolder import aircraft_formation, read_events, read_timeseries  # noqa: E402
+from cpf_guidance.mission import aircraft_path, load_mission  # noqa: E402
 
 __all__ = ["draw_plots"]
 
@@ -35,8 +36,6 @@ def _fig(rows: int = 1, cols: int = 1, h: float = 3.2):
 
 
 def _paths_from_mission(folder: Path):
-    from cpf_guidance.mission import aircraft_path, load_mission
-
     mission = load_mission(folder / "mission.yaml")
     return mission, {a.id: aircraft_path(mission, a.id) for a in mission.aircraft}
 

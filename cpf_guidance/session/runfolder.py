@@ -32,6 +32,7 @@ import yaml
 from cpf_guidance.core.agent import AgentStatus
 from cpf_guidance.core.coordination import EventRecord
 from cpf_guidance.mission import Mission, aircraft_path, reference_path
+from cpf_guidance.results import AircraftTotals, RunOutcome
 from cpf_guidance.vehicles.base import TRUTH_KEYS
 
 __all__ = ["RunOutcome", "TeamLog", "AircraftTotals", "AircraftFormation", "summarize",
@@ -42,54 +43,6 @@ TRUTH_COLUMNS = TRUTH_KEYS  # what every vehicle's truth() has
 AGENT_COLUMNS = ("gamma_m", "theta_m", "vr_mps", "q_m", "q_ref_m", "bound_m", "e1_m", "e2_m",
                  "roll_cmd_rad", "airspeed_cmd_mps", "altitude_cmd_m", "event")
 COLUMNS = ("aircraft", "t_s", *TRUTH_COLUMNS, *AGENT_COLUMNS, "cross_track_m")
-
-
-class RunOutcome(enum.Enum):
-    """Why a run ended."""
-
-    COMPLETED = "completed"
-    CRASH = "crash"
-    STALL = "stall"
-    ENVELOPE = "left_envelope"
-    NUMERICAL_FAILURE = "numerical_failure"
-    TRIM_FAILED = "trim_failed"
-    INTERRUPTED = "interrupted"
-    CHILD_DIED = "child_died"
-    TIMEOUT = "timeout"
-    INCOMPLETE = "incomplete"  # reported as completed, but the logs stop before the end
-    NO_CLOCK = "no_clock"  # clock unix and no UNIX (GPS) time for the whole run: no flight
-    LOCKSTEP_MISMATCH = "lockstep_mismatch"  # a stand-in and its companion disagree on lockstep
-
-    @property
-    def ok(self) -> bool:
-        return self is RunOutcome.COMPLETED
-
-    @classmethod
-    def of(cls, summary: Mapping[str, Any]) -> RunOutcome | None:
-        """The outcome a summary (or a process's result) records; None when it has none
-        this version knows (a folder from elsewhere, a broken file)."""
-        try:
-            return cls(summary.get("outcome"))
-        except ValueError:
-            return None
-
-
-@dataclass
-class AircraftTotals:
-    """Counters of one aircraft at the end of a run."""
-
-    events: int = 0
-    refreshes: int = 0
-    messages_sent: int = 0
-    messages_received: int = 0
-    messages_rejected: int = 0
-    rejected_by_reason: dict[str, int] = field(default_factory=dict)
-    exchanges: int = 0
-    roll_saturated_s: float = 0.0
-    airspeed_saturated_s: float = 0.0
-    vr_saturated_s: float = 0.0
-    dropped: list[tuple[float, int, str]] = field(default_factory=list)
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 #: columns :func:`summarize` and :func:`aircraft_formation` read, kept in memory as float

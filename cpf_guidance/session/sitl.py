@@ -52,10 +52,12 @@ from cpf_guidance.core.types import seconds
 from cpf_guidance.errors import InputError
 from cpf_guidance.wire.udp import DatagramSocket, find_free_udp_ports
 from cpf_guidance.mission import Mission, parse_mission, standin_boot_us
-from cpf_guidance.session.runfolder import RunOutcome, TeamLog, summarize, write_run_folder
+from cpf_guidance.results import RunOutcome
+from cpf_guidance.session.inprocess import clock_outcome
+from cpf_guidance.session.runfolder import TeamLog, summarize, write_run_folder
 from cpf_guidance.runtime import alive, spawn, stop
 from cpf_guidance.wire.signing import write_key
-from cpf_guidance.session import records as R
+from cpf_guidance import records as R
 
 __all__ = [
     "SessionOptions",
@@ -522,7 +524,6 @@ def network_totals(companions: dict[str, Any]) -> dict[str, int]:
 def _write_results(out: Path, mission: Mission, model: str, opts: SessionOptions,
                    outcome: RunOutcome, reason: str, wall_s: float,
                    codes: dict[str, int], killed: dict[str, float]) -> dict[str, Any]:
-    from cpf_guidance.session.inprocess import clock_outcome
 
     logs = out / "logs"
     log, missing = build_team_log(mission, logs)

@@ -34,6 +34,7 @@ from cpf_guidance.core.geodesy import tangent_plane
 from cpf_guidance.core.types import G_MPS2
 from cpf_guidance.standin.params import LapseLoiter, PlaneParams
 from cpf_guidance.wire import cpfmav
+from cpf_guidance.wire.arduplane import PlaneMode
 from cpf_guidance.wire.telemetry import TelemetryInput, f32
 
 __all__ = [
@@ -47,37 +48,6 @@ __all__ = [
     "base_mode",
     "loiter_roll_rad",
 ]
-
-
-class PlaneMode(enum.IntEnum):
-    """ArduPlane's flight mode numbers (HEARTBEAT.custom_mode)."""
-
-    MANUAL = 0
-    CIRCLE = 1
-    STABILIZE = 2
-    TRAINING = 3
-    ACRO = 4
-    FBWA = 5
-    FBWB = 6
-    CRUISE = 7
-    AUTOTUNE = 8
-    AUTO = 10
-    RTL = 11
-    LOITER = 12
-    TAKEOFF = 13
-    AVOID_ADSB = 14
-    GUIDED = 15
-    INITIALISING = 16
-    QSTABILIZE = 17
-    QHOVER = 18
-    QLOITER = 19
-    QLAND = 20
-    QRTL = 21
-    QAUTOTUNE = 22
-    QACRO = 23
-    THERMAL = 24
-    LOITER_ALT_QLAND = 25
-    AUTOLAND = 26
 
 
 class DemandSource(enum.Enum):

@@ -87,7 +87,8 @@ from cpf_guidance.wire.udp import (
     parse_url,
 )
 from cpf_guidance.mission import Mission
-from cpf_guidance.session.runfolder import RunOutcome
+from cpf_guidance.results import RunOutcome
+from cpf_guidance.records import RecordWriter, write_json
 from cpf_guidance.runtime import JsonLines, ParentWatch, StopSignals
 from cpf_guidance.wire.signing import read_key, signing_config
 from cpf_guidance.standin.aircraft import StandIn, build_standin
@@ -493,7 +494,6 @@ class VehicleProcess:
         truth = row.truth
         rec = self.truth_rec.get(aid)
         if rec is None:
-            from cpf_guidance.session.records import RecordWriter
             rec = self.truth_rec[aid] = RecordWriter(
                 self.opts.log_dir / f"truth_{aid}.rec", ["t_us", "altitude_cmd_m", *truth],
                 {"aircraft": aid})
@@ -643,7 +643,6 @@ def run_vehicle(opts: VehicleOptions) -> int:
     """Run the world until its duration, a failure or a signal; write ``vehicle.json``.
     Returns the exit status: 0 completed, 2 a lockstep mismatch (the two commands' options
     disagree), 1 any other early end."""
-    from cpf_guidance.session.records import write_json
 
     world = VehicleProcess(opts)  # bad input raises here, before any signal handler is set
     signals = StopSignals()

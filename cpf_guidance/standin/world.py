@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 from cpf_guidance.core.types import seconds
 from cpf_guidance.mission import Mission
 from cpf_guidance.mission.faults import FaultTimeline
-from cpf_guidance.session.runfolder import RunOutcome
+from cpf_guidance.results import RunOutcome
 from cpf_guidance.standin.aircraft import StandIn
 from cpf_guidance.standin.endpoint import PlaneMode
 from cpf_guidance.vehicles.base import Vehicle

@@ -32,7 +32,7 @@ import numpy as np
 
 from cpf_guidance.core.types import course_over_ground_rad
 from cpf_guidance.resources import aircraft_root
-from cpf_guidance.vehicles.airframes import AirframeSpec, InnerLoopGains, ModelSource
+from cpf_guidance.mission.airframes import AirframeSpec, InnerLoopGains, ModelSource
 from cpf_guidance.core.geodesy import GeodeticOrigin, LocalTangentPlane, StartState
 
 __all__ = [

@@ -42,7 +42,7 @@ from cpf_guidance.core.geodesy import GeodeticOrigin, StartState
 from cpf_guidance.wire.telemetry import TelemetryInput
 from cpf_guidance.mission import Mission, airframe_spec
 from cpf_guidance.seeding import int_seed, rng
-from cpf_guidance.vehicles.airframes import AirframeSpec
+from cpf_guidance.mission.airframes import AirframeSpec
 from cpf_guidance.vehicles.base import VehicleOutcome
 from cpf_guidance.vehicles.jsbsim import (
     AircraftState, EnvelopeViolation, FlightOutcome, JsbsimAircraft, TrimError,

@@ -11,7 +11,7 @@ from collections.abc import Callable
 
 import pytest
 
-from cpf_guidance.vehicles.airframes import load_airframe
+from cpf_guidance.mission.airframes import load_airframe
 from cpf_guidance.core.geodesy import GeodeticOrigin, StartState
 from cpf_guidance.vehicles.jsbsim import JsbsimAircraft
 

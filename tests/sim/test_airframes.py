@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from cpf_guidance.resources import aircraft_root
-from cpf_guidance.vehicles.airframes import (
+from cpf_guidance.mission.airframes import (
     AirframeSpec,
     InnerLoopGains,
     ModelSource,

@@ -12,7 +12,7 @@ import jsbsim
 import pytest
 
 from cpf_guidance.resources import aircraft_root
-from cpf_guidance.vehicles.airframes import load_airframe
+from cpf_guidance.mission.airframes import load_airframe
 from cpf_guidance.core.geodesy import LocalTangentPlane, StartState
 from cpf_guidance.vehicles.jsbsim import (
     FlightOutcome,

@@ -16,7 +16,7 @@ import pytest
 from cpf_guidance.core.geodesy import tangent_plane
 from cpf_guidance.core.types import AutopilotCommand, VehicleEstimate
 from cpf_guidance.mission import load_mission
-from cpf_guidance.session.runfolder import RunOutcome
+from cpf_guidance.results import RunOutcome
 from cpf_guidance.vehicles.base import TRUTH_KEYS, Vehicle, VehicleOutcome
 from cpf_guidance.vehicles.teams import VEHICLE_FACTORIES
 

@@ -26,6 +26,8 @@ def _start_cli(out: Path, *extra: str) -> subprocess.Popen:
 
 
 def _wait_for(pred, timeout_s: float, what: str) -> None:
+    """Poll ``pred`` until it holds; ``timeout_s`` is a generous bound for a loaded machine
+    (four Python processes start before a session is ready), never a speed claim."""
     deadline = time.monotonic() + timeout_s
     while not pred():
         assert time.monotonic() < deadline, f"timed out waiting for {what}"
@@ -77,7 +79,7 @@ def test_ctrl_c_stops_every_child_and_writes_the_run_folder(tmp_path):
     p = _start_cli(out, "--realtime", "--duration", "60")
     try:
         _wait_for(lambda: len(_running_companions(out)) == 3 and all(
-            (out / "logs" / f"status_{i}.rec").exists() for i in (1, 2, 3)), 60,
+            (out / "logs" / f"status_{i}.rec").exists() for i in (1, 2, 3)), 300,
             "three companions")
         time.sleep(0.5)
         p.send_signal(signal.SIGINT)
@@ -98,7 +100,7 @@ def test_a_child_dying_ends_the_session_cleanly(tmp_path):
     try:
         _wait_for(lambda: len(_running_companions(out)) == 3 and all(
             (out / "logs" / f"status_{i}.rec").exists() for i in (1, 2, 3))
-            and (out / "logs" / "companion_2.json").exists(), 60,
+            and (out / "logs" / "companion_2.json").exists(), 300,
             "three companions, 2's status file written")
         victim = next(pid for pid, cmd in _running_companions(out) if "--aircraft 2 " in cmd)
         os.kill(victim, signal.SIGKILL)
@@ -134,7 +136,7 @@ def test_session_survives_garbage_and_strangers_and_counts_them(tmp_path):
     p = _start_cli(out, *[x for kv in sets for x in ("--set", kv)])
     try:
         _wait_for(lambda: all((out / "logs" / f"status_{i}.rec").exists() for i in (1, 2, 3)),
-                  60, "every companion bound")
+                  300, "every companion bound")
         sm = load_mission(out / "session_mission.yaml")
         ports = [x for a in sm.aircraft for x in (a.link.autopilot_port,
                                                    a.link.coordination_port)]

@@ -29,7 +29,7 @@ import numpy as np
 from cpf_guidance.core.agent import AgentStatus
 from cpf_guidance.core.coordination import EventRecord
 from cpf_guidance.core.types import MessageKind
-from cpf_guidance.session.runfolder import AircraftTotals
+from cpf_guidance.results import AircraftTotals
 
 __all__ = [
     "STATUS_COLUMNS",
