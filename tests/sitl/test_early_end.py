@@ -26,7 +26,7 @@ def test_a_companion_link_that_dies_ends_in_a_timeout_with_a_summary(tmp_path, m
     monkeypatch.setenv(ENV, plan)
     s = run_session(SessionOptions(load_mission(FIG3, SHORT), tmp_path / "run", plots=False))
     t_s = frames * 0.01
-    assert s["outcome"] == "timeout"
+    assert s["outcome"] == "timeout", s["reason"]  # the reason names a child that died
     assert s["reason"] == f"aircraft [1]: no lockstep ack for t = {t_s:g} s within 10 s"
     on_disk = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert on_disk["outcome"] == "timeout" and on_disk["reason"] == s["reason"]
