@@ -55,7 +55,6 @@ from cpf_guidance.wire.codec import (
     LinkCodec,
     RejectReason,
     SigningConfig,
-    coord_from_mavlink,
     is_coordination,
 )
 from cpf_guidance.wire.drops import Datagram, DropPlan
@@ -202,12 +201,8 @@ class NeighbourLink:
                     self.rejects[RejectReason.NOT_COORDINATION] += 1
                     continue
                 numbered, seq = seq, None
-                if m.target_system not in (0, me):
-                    outcome: CoordMessage | RejectReason = RejectReason.WRONG_TARGET
-                else:
-                    outcome = coord_from_mavlink(m)
+                outcome = codec.coordination_of(m)
                 if isinstance(outcome, RejectReason):
-                    codec.counters.rejects[outcome] += 1
                     continue
                 if not self._accept(outcome):
                     continue

@@ -440,16 +440,24 @@ class LinkCodec:
             if not is_coordination(m):
                 other.append(m)
                 continue
-            if m.target_system not in (0, self.system_id):
-                outcome: CoordMessage | RejectReason = RejectReason.WRONG_TARGET
-            else:
-                outcome = coord_from_mavlink(m)
+            outcome = self.coordination_of(m)
             if isinstance(outcome, RejectReason):
                 rejects.append(outcome)
-                self.counters.rejects[outcome] += 1
             else:
                 coord.append(outcome)
         return CoordDecodeResult(tuple(coord), tuple(other), tuple(rejects))
+
+    def coordination_of(self, m: MAVLinkMessage) -> CoordMessage | RejectReason:
+        """One decoded coordination message (:func:`is_coordination`) as a core type, or why
+        it is refused, counted: addressed elsewhere than this system or broadcast
+        (WRONG_TARGET), or a non-finite value (NOT_FINITE)."""
+        if m.target_system not in (0, self.system_id):
+            outcome: CoordMessage | RejectReason = RejectReason.WRONG_TARGET
+        else:
+            outcome = coord_from_mavlink(m)
+        if isinstance(outcome, RejectReason):
+            self.counters.rejects[outcome] += 1
+        return outcome
 
 
 # ---------------------------------------------------------------------------------------------
