@@ -25,7 +25,7 @@ from cpf_guidance.errors import InputError
 
 __all__ = ["RUN_FOLDER_FILES", "check_writable_folder", "prepare_run_folder"]
 
-#: The files a run writes at the top of its folder (runfolder.py, session/sitl.py).
+#: The files a run writes at the top of its folder (session/runfolder.py, session/sitl.py).
 RUN_FOLDER_FILES = frozenset({"summary.json", "mission.yaml", "timeseries.csv", "events.csv",
                               "session_mission.yaml", "session.key"})
 #: The sub-folders a run writes, and the kinds of file it puts in each.
