@@ -43,6 +43,15 @@ against the same autopilot stand-in without sockets, so both fly with the same n
   only: altitude and airspeed stay with the autopilot), the airspeed with
   MAV_CMD_GUIDED_CHANGE_SPEED only when its value, rounded to ``airspeed_step_mps``, changes,
   and the altitude with MAV_CMD_GUIDED_CHANGE_ALTITUDE (AMSL) when it changes.
+- A speed command stands only once the autopilot has accepted it: a COMMAND_ACK of
+  GUIDED_CHANGE_SPEED with any final result but ACCEPTED is counted (``speed_refused``) and
+  the airspeed is sent again, as is one left unanswered (``speed_unanswered``); either is
+  retried at the first frame ``SPEED_RETRY_MS`` of the autopilot's clock (time_boot_ms,
+  never the wall clock) after the last send, so a refusal costs at most that long and a
+  lasting one (an airspeed outside the autopilot's limits) at most one command a period.
+  An ack answers the oldest send not yet answered (an autopilot answers in order); the
+  command stands when every send is answered and the last answer is ACCEPTED (a send again
+  for want of an answer takes the older unanswered ones as lost).
 """
 
 from __future__ import annotations
@@ -74,6 +83,7 @@ EAS2TAS_FRESH_MS = 5000  # how long a reported EAS2TAS is used (autopilot ms)
 EAS2TAS_RANGE = (0.5, 5.0)  # a reported EAS2TAS outside this is refused (and counted)
 ONBOARD_COMPONENT_ID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
 AUTOPILOT_TIMEOUT_US = 1_000_000  # the autopilot is lost after this much of its clock unheard
+SPEED_RETRY_MS = 1000  # a refused or unanswered speed command is sent again after (autopilot ms)
 
 
 #: where :meth:`CompanionCore.on_autopilot` keeps the latest of each telemetry message
@@ -146,6 +156,46 @@ class CompanionCounters:
     clock_held: int = 0  # frames without guidance: the guidance time did not advance
     clock_backwards: int = 0  # GLOBAL_POSITION_INT older than the last step's
     eas2tas_refused: int = 0  # AIRSPEED_AUTOCAL with a non-finite or implausible EAS2TAS
+    speed_refused: int = 0  # GUIDED_CHANGE_SPEED answered with a final result but ACCEPTED
+    speed_unanswered: int = 0  # GUIDED_CHANGE_SPEED sent again for want of any answer
+
+
+@dataclass
+class _SpeedCommand:
+    """The fate of the GUIDED_CHANGE_SPEED sends (see the module: a command stands once
+    accepted): sends not yet answered, whether the last answer was ACCEPTED, when (autopilot
+    ms) the last was sent."""
+
+    pending: int = 0
+    accepted: bool = False
+    sent_ms: int | None = None
+
+    def sent(self, now_ms: int, again: bool) -> None:
+        """A send at ``now_ms``; ``again``: the same airspeed for want of an answer (the
+        sends still unanswered are taken as lost, the next answer is this one's)."""
+        self.pending = 1 if again else self.pending + 1
+        self.accepted = False
+        self.sent_ms = now_ms
+
+    def answer(self, result: int) -> bool:
+        """Take a COMMAND_ACK's result; True if it refuses the command. IN_PROGRESS is not
+        an answer yet; an ack with no send outstanding (a duplicate) changes nothing."""
+        if result == cpfmav.MAV_RESULT_IN_PROGRESS or self.pending == 0:
+            return False
+        self.pending -= 1
+        self.accepted = result == cpfmav.MAV_RESULT_ACCEPTED
+        return not self.accepted
+
+    def retry_due(self, now_ms: int) -> bool:
+        """True when the last send did not stand (refused, or not every send answered) and
+        SPEED_RETRY_MS have passed since it."""
+        if self.sent_ms is None or (self.accepted and self.pending == 0):
+            return False
+        return now_ms - self.sent_ms >= SPEED_RETRY_MS
+
+    def forget(self) -> None:
+        """Nothing sent stands any more (disengaged: the next engagement sends anew)."""
+        self.pending, self.accepted, self.sent_ms = 0, False, None
 
 
 def _finite_estimate(est) -> bool:
@@ -173,6 +223,7 @@ class CompanionCore:
         self._last_t_us: int | None = None  # guidance time of the last step run
         self.clock = TeamClock(config.clock)
         self._sent_airspeed: float | None = None
+        self._speed = _SpeedCommand()
         self._sent_altitude: float | None = None
         self._ever_engaged = False
         self._heard_us: int | None = None  # autopilot µs of the last telemetry taken
@@ -211,6 +262,9 @@ class CompanionCore:
             return True
         if mid == cpfmav.MAVLINK_MSG_ID_COMMAND_ACK:
             self.counters.acks[(int(msg.command), int(msg.result))] += 1
+            if int(msg.command) == cpfmav.MAV_CMD_GUIDED_CHANGE_SPEED \
+                    and self._speed.answer(int(msg.result)):
+                self.counters.speed_refused += 1
             return True
         if mid == cpfmav.MAVLINK_MSG_ID_SYSTEM_TIME:
             self.clock.on_system_time(int(msg.time_unix_usec), int(msg.time_boot_ms))
@@ -269,6 +323,7 @@ class CompanionCore:
                 out = self.agent.disengage(t_us / 1_000_000)
             self.state = EngageState.AUTOPILOT_LOST
             self._sent_airspeed = self._sent_altitude = None
+            self._speed.forget()
         return CompanionStep(t_us, (), tuple(out), None, self.state, autopilot_us)
 
     @property
@@ -350,6 +405,7 @@ class CompanionCore:
                 out = self.agent.disengage(t_s)
                 self.state = EngageState.DISENGAGED
                 self._sent_airspeed = self._sent_altitude = None
+                self._speed.forget()
             elif self.state in (EngageState.WAITING_TELEMETRY, EngageState.WAITING_CLOCK):
                 self.state = EngageState.WAITING_GUIDED
             if self.agent.coord.started:
@@ -386,9 +442,13 @@ class CompanionCore:
         self.counters.roll_commands += 1
         air = round(cmd.airspeed_mps / ratio / self.cfg.airspeed_step_mps) \
             * self.cfg.airspeed_step_mps  # GUIDED_CHANGE_SPEED takes EAS
-        if air != self._sent_airspeed:
+        now_ms = self._gpi.time_boot_ms
+        if air != self._sent_airspeed or self._speed.retry_due(now_ms):
+            again = air == self._sent_airspeed and self._speed.pending > 0
+            self.counters.speed_unanswered += again
             to_ap.append(guided_change_speed(air, ts, tc))
             self._sent_airspeed = air
+            self._speed.sent(now_ms, again)
             self.counters.speed_commands += 1
         alt = self.cfg.origin_alt_m + round(cmd.altitude_m / self.cfg.altitude_step_m) \
             * self.cfg.altitude_step_m
@@ -414,6 +474,7 @@ class CompanionCore:
         return {"autopilot_lost_s": [seconds(t - boot_us) for t in c.autopilot_lost],
                 "autopilot_back_s": [seconds(t - boot_us) for t in c.autopilot_back],
                 "speed_commands": c.speed_commands,
+                "speed_refused": c.speed_refused, "speed_unanswered": c.speed_unanswered,
                 "final_state": self.state.value,
                 "clock": {**self.clock.report(), "waiting_frames": c.waiting_clock,
                           "held_frames": c.clock_held}}

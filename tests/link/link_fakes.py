@@ -1,7 +1,11 @@
-"""A fake vehicle for the link tests: a unicycle with a first-order roll lag, no JSBSim.
+"""Fakes and rigs of the link tests.
 
-It flies a :class:`~cpf_guidance.standin.endpoint.VehicleDemand` crudely (roll through a lag,
-airspeed and altitude held exactly) and reports :class:`TelemetryInput` about a fixed home.
+:class:`FakePlane`: a unicycle with a first-order roll lag, no JSBSim. It flies a
+:class:`~cpf_guidance.standin.endpoint.VehicleDemand` crudely (roll through a lag, airspeed and
+altitude held exactly) and reports :class:`TelemetryInput` about a fixed home.
+
+:class:`CoreRig`: aircraft 1 of a mission, its ArduPlane-like stand-in and a companion core,
+frame by frame through MAVLink bytes (no sockets).
 """
 
 from __future__ import annotations
@@ -9,9 +13,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from cpf_guidance.standin.endpoint import VehicleDemand
+from cpf_guidance.companion.core import (
+    ONBOARD_COMPONENT_ID, CompanionConfig, CompanionCore, CompanionStep,
+)
+from cpf_guidance.core.agent import Agent
 from cpf_guidance.core.geodesy import tangent_plane
+from cpf_guidance.mission import Mission, build_agent_params
+from cpf_guidance.standin.aircraft import build_standin
+from cpf_guidance.standin.endpoint import VehicleDemand
+from cpf_guidance.wire.codec import LinkCodec
 from cpf_guidance.wire.telemetry import TelemetryInput
+from cpf_guidance.vehicles.unicycle_vehicle import make_unicycle_team
 
 G = 9.80665
 HOME = (47.397742, 8.545594, 488.0)  # lat, lon, alt AMSL
@@ -65,3 +77,50 @@ class FakePlane:
         self.north_m += self.airspeed_mps * math.cos(self.yaw_rad) * dt
         self.east_m += self.airspeed_mps * math.sin(self.yaw_rad) * dt
         self.t_us += dt_us
+
+
+class CoreRig:
+    """Aircraft 1 of ``mission`` (a unicycle): its stand-in and a companion core (``config``:
+    further :class:`CompanionConfig` fields), frame by frame. Subclasses choose what reaches
+    the core: :meth:`keep` (telemetry), :meth:`reply` (the stand-in's answers to commands)."""
+
+    def __init__(self, mission: Mission, **config) -> None:
+        self.m = m = mission
+        self.vehicle = make_unicycle_team(m)[1]
+        self.standin = build_standin(m, 1, self.vehicle)
+        o = m.origin
+        self.core = CompanionCore(Agent(build_agent_params(m, 1)), CompanionConfig(
+            1, m.guidance.rate_hz, o.lat_deg, o.lon_deg, o.alt_m, **config))
+        self.up, self.down = LinkCodec(1, ONBOARD_COMPONENT_ID), LinkCodec(1, 1)
+        self.k = 0
+        self.send(0, self.core.startup_messages())
+
+    def keep(self, msg) -> bool:
+        """Whether a telemetry message of the stand-in reaches the core (all do)."""
+        return True
+
+    def reply(self, msg):
+        """An answer of the stand-in on its way to the core: it, or None (lost)."""
+        return msg
+
+    def send(self, t_us: int, msgs) -> None:
+        decoded = [x for b in msgs for x in self.down.decode_datagram(self.up.encode(b)).messages]
+        for r in self.standin.command(t_us, decoded):
+            r = self.reply(r)
+            if r is not None:
+                self.core.on_autopilot(r)
+
+    def frame(self, extra=()) -> CompanionStep:
+        """One frame: telemetry (and ``extra`` before it), a poll, the commands back."""
+        t_us = self.k * self.m.frame_us
+        for msg in extra:
+            self.core.on_autopilot(msg)
+        for msg in self.standin.telemetry(t_us):
+            if self.keep(msg):
+                self.core.on_autopilot(msg)
+        step = self.core.poll([])
+        assert step is not None
+        self.send(t_us, step.to_autopilot)
+        self.vehicle.advance(self.m.frame_us)
+        self.k += 1
+        return step

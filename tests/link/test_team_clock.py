@@ -10,17 +10,14 @@ from __future__ import annotations
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from link_fakes import CoreRig
 
-from cpf_guidance.core.agent import Agent
-from cpf_guidance.wire import cpfmav
-from cpf_guidance.wire.codec import LinkCodec
-from cpf_guidance.companion.core import (
-    ONBOARD_COMPONENT_ID, CompanionConfig, CompanionCore, EngageState,
-)
 from cpf_guidance.companion.clock import TEAM_EPOCH_UNIX_US, ClockMode, TeamClock
-from cpf_guidance.mission import build_agent_params, load_mission
+from cpf_guidance.companion.core import EngageState
+from cpf_guidance.mission import load_mission
 from cpf_guidance.vehicles.unicycle_vehicle import make_unicycle_team
 from cpf_guidance.standin.aircraft import build_standin
+from cpf_guidance.wire import cpfmav
 
 FIG3 = "mission_configs/paper_fig3.yaml"
 E = TEAM_EPOCH_UNIX_US
@@ -78,41 +75,16 @@ def test_the_autopilot_clock_ignores_system_time():
 
 
 # ------------------------------------------------------------------------- the core on it
-class Rig:
+class Rig(CoreRig):
     """Aircraft 1 of the paper's mission: a stand-in and a companion core, frame by frame,
     with the stand-in's own SYSTEM_TIME replaced by what a test says (``override``)."""
 
     def __init__(self, sets=(), clock=ClockMode.UNIX, override=False):
-        self.m = m = load_mission(FIG3, ["session.duration_s=30", *sets])
-        self.vehicle = make_unicycle_team(m)[1]
-        self.standin = build_standin(m, 1, self.vehicle)
-        o = m.origin
-        self.core = CompanionCore(Agent(build_agent_params(m, 1)), CompanionConfig(
-            1, m.guidance.rate_hz, o.lat_deg, o.lon_deg, o.alt_m, clock=clock))
-        self.up, self.down = LinkCodec(1, ONBOARD_COMPONENT_ID), LinkCodec(1, 1)
         self.override = override
-        self.k = 0
-        self.send(0, self.core.startup_messages())
+        super().__init__(load_mission(FIG3, ["session.duration_s=30", *sets]), clock=clock)
 
-    def send(self, t_us, msgs):
-        decoded = [x for b in msgs for x in self.down.decode_datagram(self.up.encode(b)).messages]
-        for r in self.standin.command(t_us, decoded):
-            self.core.on_autopilot(r)
-
-    def frame(self, extra=()):
-        """One frame: telemetry (and ``extra`` before it), a poll, the commands back."""
-        t_us = self.k * self.m.frame_us
-        for msg in extra:
-            self.core.on_autopilot(msg)
-        for msg in self.standin.telemetry(t_us):
-            if not (self.override and msg.get_msgId() == ST):
-                self.core.on_autopilot(msg)
-        step = self.core.poll([])
-        assert step is not None
-        self.send(t_us, step.to_autopilot)
-        self.vehicle.advance(self.m.frame_us)
-        self.k += 1
-        return step
+    def keep(self, msg) -> bool:
+        return not (self.override and msg.get_msgId() == ST)
 
 
 BOOT = ["aircraft[0].standin.boot_s=3.5"]
