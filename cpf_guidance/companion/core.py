@@ -445,7 +445,8 @@ class CompanionCore:
         now_ms = self._gpi.time_boot_ms
         if air != self._sent_airspeed or self._speed.retry_due(now_ms):
             again = air == self._sent_airspeed and self._speed.pending > 0
-            self.counters.speed_unanswered += again
+            if again:
+                self.counters.speed_unanswered += 1
             to_ap.append(guided_change_speed(air, ts, tc))
             self._sent_airspeed = air
             self._speed.sent(now_ms, again)
