@@ -6,8 +6,8 @@ For each folder: the summary's outcome, wall time, aircraft spread (final, p95 a
 settling, settle time), θ spread, per aircraft cross-track and along-track RMS, events,
 exchanges, coordination messages received, speed commands sent and refused, rejects by
 reason; from the time series, the aircraft spread at t = 0 and from ``--from`` seconds on
-(max, mean; :func:`~cpf_guidance.runfolder.aircraft_formation`) and the cross-track RMS from
-then. For two folders, also the per-frame differences: aircraft positions and cross-track
+(max, mean; :func:`~cpf_guidance.session.runfolder.aircraft_formation`) and the cross-track
+RMS from then. For two folders, also the per-frame differences: aircraft positions and cross-track
 errors of run 1 minus run 2 at the same session time, and whether the event times agree.
 
 Usage::
@@ -28,7 +28,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from cpf_guidance.mission import load_mission  # noqa: E402
-from cpf_guidance.runfolder import aircraft_formation, read_events, read_timeseries  # noqa: E402
+from cpf_guidance.session.runfolder import (  # noqa: E402
+    aircraft_formation, read_events, read_timeseries,
+)
 
 PER_AIRCRAFT = ("cross_track_rms_m", "along_track_rms_m", "events", "exchanges",
                 "messages_received", "speed_commands", "speed_refused")

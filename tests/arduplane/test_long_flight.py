@@ -14,9 +14,9 @@ import pytest
 from arduplane_helpers import mission_file, needs_arduplane, read_summary, run_cpf_sitl
 from sitl_helpers import read_tlog
 
-from cpf_guidance.link.team_clock import TEAM_EPOCH_UNIX_US
+from cpf_guidance.companion.clock import TEAM_EPOCH_UNIX_US
 from cpf_guidance.mission import load_mission
-from cpf_guidance.runfolder import read_events, read_timeseries
+from cpf_guidance.session.runfolder import read_events, read_timeseries
 
 pytestmark = [*needs_arduplane, pytest.mark.timeout(2400)]
 
