@@ -383,9 +383,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the project's stand-ins (default) or real ArduPlane SITL processes")
     t.add_argument("--arduplane", metavar="PATH", help="the ArduPlane SITL binary (default: "
                    "$CPF_ARDUPLANE); built outside the project, which never ships ArduPilot")
-    t.add_argument("--physics", choices=["builtin", "jsbsim"], default="builtin",
+    t.add_argument("--physics", choices=["builtin", "jsbsim"], default="jsbsim",
                    help="with --autopilot arduplane: ArduPlane's own plane model in real time "
-                        "(builtin); jsbsim is not there yet")
+                        "(builtin), or the mission's JSBSim airframes served to ArduPilot's JSON "
+                        "backend, lockstep, faster than real time (jsbsim, the default)")
     t.add_argument("--arduplane-defaults", metavar="FILE",
                    help="with --autopilot arduplane: a parameter file of yours, read before "
                         "the project's own parameters")

@@ -62,7 +62,8 @@ from cpf_guidance.mission.faults import FaultTimeline
 from cpf_guidance.core.geodesy import tangent_plane
 from cpf_guidance.wire.arduplane import PlaneMode
 from cpf_guidance.wire.udp import find_free_udp_ports
-from cpf_guidance.mission import FaultKind, Mission, airframe_limits
+from cpf_guidance.mission import FaultKind, Mission, airframe_limits, airframe_spec
+from cpf_guidance.resources import aircraft_root
 from cpf_guidance.results import RunOutcome
 from cpf_guidance.session.runfolder import TeamLog, summarize, write_run_folder
 from cpf_guidance import records as R
@@ -89,8 +90,10 @@ __all__ = [
 ]
 
 ARM_RETRY_S = 2.0  # the pilot asks again this often while arming is refused
+AIRBORNE_RETRY_S = 0.25  # the same, JSBSim physics (faster than real time)
 GUIDED_BELOW_M = 8.0  # GUIDED once the aircraft is this close below its take-off altitude
 PILOT_SYSTEM_ID, PILOT_COMPONENT_ID = 255, 190  # a ground station's ids
+JSON_SPEEDUP = 1000  # ArduPlane's pacing against the wall clock: never (the physics paces)
 AUTOPILOT_COMPONENT_ID = 1
 #: the pilot link's telemetry, message id → rate (Hz)
 PILOT_STREAMS_HZ = {33: 20.0,  # GLOBAL_POSITION_INT
@@ -105,7 +108,7 @@ class Physics(enum.Enum):
     """Who flies the aircraft's physics under ArduPlane."""
 
     BUILTIN = "builtin"  # ArduPlane's own plane model, real time
-    JSBSIM = "jsbsim"  # ArduPilot's JSON backend served by the project's JSBSim (not yet)
+    JSBSIM = "jsbsim"  # ArduPilot's JSON backend served by the project's JSBSim, lockstep
 
 
 class PilotPhase(enum.Enum):
@@ -121,7 +124,7 @@ class ArduPlaneOptions:
     mission: Mission
     out: Path
     binary: Path
-    physics: Physics = Physics.BUILTIN
+    physics: Physics = Physics.JSBSIM
     defaults: Path | None = None  # a parameter file of the user's, read before the project's
     plots: bool = True
     progress: bool = False
@@ -152,8 +155,15 @@ def arduplane_problems(mission: Mission, physics: Physics) -> list[str]:
     """What of the mission (or the physics asked for) this session cannot fly, one line each."""
     out = []
     if physics is Physics.JSBSIM:
-        out.append("--physics jsbsim (ArduPilot's JSON backend served by the project's JSBSim) "
-                   "is not there yet: use --physics builtin (ArduPlane's own plane model)")
+        for a in mission.aircraft:
+            spec = airframe_spec(mission, a.id)
+            if not spec.has_jsbsim:
+                out.append(f"{mission.aircraft_field(a.id, 'airframe')}: airframe "
+                           f"'{spec.name}' has no JSBSim model (--physics jsbsim)")
+            elif airframe_parameter_file(spec.name) is None:
+                out.append(f"{mission.aircraft_field(a.id, 'airframe')}: airframe "
+                           f"'{spec.name}' ships no ArduPlane parameter file "
+                           f"(aircraft/{spec.name}/arduplane.parm; --physics jsbsim)")
     for f in mission.faults:
         if f.kind is not FaultKind.LEAVE_GUIDED:
             out.append(f"faults: {f.kind} is not flown with --autopilot arduplane "
@@ -164,17 +174,29 @@ def arduplane_problems(mission: Mission, physics: Physics) -> list[str]:
 
 
 # --------------------------------------------------------------------------- set-up
-def home_of(mission: Mission, aid: int) -> tuple[float, float, float, float]:
+def airframe_parameter_file(airframe: str) -> Path | None:
+    """The ArduPlane parameter file the project ships for ``airframe`` (``--physics
+    jsbsim``), None when it ships none."""
+    p = aircraft_root() / airframe / "arduplane.parm"
+    return p if p.is_file() else None
+
+
+def home_of(mission: Mission, aid: int,
+            physics: Physics = Physics.BUILTIN) -> tuple[float, float, float, float]:
     """ArduPlane's ``--home`` of aircraft ``aid``: (lat deg, lon deg, alt m AMSL, heading
-    deg): its start position on the ground (the origin's altitude), along its start heading."""
+    deg). Builtin physics: its start position on the ground (the origin's altitude), along
+    its start heading. JSBSim physics: the mission origin (the physics reports positions
+    from it), heading 0."""
     a = mission.aircraft_by_id(aid)
     o = mission.origin
+    if physics is Physics.JSBSIM:
+        return o.lat_deg, o.lon_deg, o.alt_m, 0.0
     lat, lon, alt = tangent_plane(o.lat_deg, o.lon_deg, o.alt_m).local_to_geodetic(
         a.start.north_m, a.start.east_m, 0.0)
     return lat, lon, alt, a.start.heading_deg % 360.0
 
 
-def parameter_text(mission: Mission, aid: int) -> str:
+def parameter_text(mission: Mission, aid: int, physics: Physics = Physics.BUILTIN) -> str:
     """The project's ArduPlane parameters for aircraft ``aid`` (one ``NAME VALUE`` a line)."""
     a = mission.aircraft_by_id(aid)
     lim = airframe_limits(mission, aid)
@@ -196,6 +218,11 @@ def parameter_text(mission: Mission, aid: int) -> str:
         for ax in "XYZ":
             rows.append((f"INS_ACC{imu}OFFS_{ax}", 0.001, "accelerometer calibrated"))
             rows.append((f"INS_ACC{imu}SCAL_{ax}", 1.001, "accelerometer calibrated"))
+    if physics is Physics.JSBSIM:
+        # GUIDED altitudes are above home: home is put at the origin by the pilot and
+        # must stay there (ArduPlane would move it to where GPS first fixes: in flight)
+        rows.append(("HOME_RESET_ALT", -1, "home stays where the pilot sets it"))
+        rows.remove(next(r for r in rows if r[0] == "TKOFF_ALT"))
     head = f"# cpf-guidance: ArduPlane parameters of aircraft {aid} ({mission.name})\n"
     return head + "".join(f"{n} {v:g}\t# {why}\n" if isinstance(v, float) else
                           f"{n} {v}\t# {why}\n" for n, v, why in rows)
@@ -224,10 +251,20 @@ def pick_instances(count: int, limit: int = 60) -> list[int]:
 
 def sitl_argv(opts: ArduPlaneOptions, aid: int, instance: int, parm: Path,
               companion_port: int, pilot_port: int) -> list[str]:
-    lat, lon, alt, hdg = home_of(opts.mission, aid)
+    """ArduPlane's command line. JSBSim physics: ``--model JSON:HOST`` (servos to UDP
+    9002 + 10·instance), as fast as the physics answers (``--speedup``), the airframe's
+    parameter file between the user's and the mission's; SERIAL1 to the physics' relay of
+    the companion's link (``companion_port`` is then the relay's port)."""
+    lat, lon, alt, hdg = home_of(opts.mission, aid, opts.physics)
     defaults = [str(Path(opts.defaults).resolve())] if opts.defaults else []
+    model = ["--model", "plane"]
+    if opts.physics is Physics.JSBSIM:
+        airframe = airframe_parameter_file(airframe_spec(opts.mission, aid).name)
+        assert airframe is not None  # arduplane_problems said so
+        defaults.append(str(airframe.resolve()))
+        model = ["--model", f"JSON:{opts.host}", "--speedup", str(JSON_SPEEDUP)]
     defaults.append(str(parm.resolve()))
-    return [str(Path(opts.binary).resolve()), "--model", "plane", "-w", "-I", str(instance),
+    return [str(Path(opts.binary).resolve()), *model, "-w", "-I", str(instance),
             "--sysid", str(aid), "--home", f"{lat:.8f},{lon:.8f},{alt:.2f},{hdg:.1f}",
             "--defaults", ",".join(defaults), "--serial0", "tcp:0",
             "--serial1", f"udpclient:{opts.host}:{companion_port}",
@@ -256,7 +293,11 @@ class Pilot:
     """The session's pilot of one ArduPlane, on its own MAVLink link (UDP, pymavlink)."""
 
     def __init__(self, aid: int, port: int, host: str, tlog: Path, takeoff_alt_m: float,
-                 origin_alt_m: float) -> None:
+                 origin_alt_m: float, airborne_home: tuple[float, float, float] | None = None
+                 ) -> None:
+        """``airborne_home``: the aircraft starts in flight (JSBSim physics) and home goes
+        to this (lat deg, lon deg, alt m AMSL); its clock is then ArduPlane's time_boot
+        (every ArduPlane runs on the physics clock), not GPS time."""
         from pymavlink import mavutil
 
         self.aid = aid
@@ -281,7 +322,9 @@ class Pilot:
         self._offsets: list[float] = []
         self.last_boot_ms = 0
         self.alt_amsl_m = math.nan
-        self.unix_us = 0  # the latest SYSTEM_TIME
+        self.unix_us = 0  # the latest SYSTEM_TIME (airborne: the latest time_boot)
+        self.airborne_home = airborne_home
+        self.retry_s = ARM_RETRY_S if airborne_home is None else AIRBORNE_RETRY_S
 
     def fileno(self) -> int:
         return self.conn.port.fileno()
@@ -313,6 +356,8 @@ class Pilot:
                 self.armed = bool(m.base_mode & 128)
             elif t == "GLOBAL_POSITION_INT":
                 self.last_boot_ms = int(m.time_boot_ms)
+                if self.airborne_home is not None:
+                    self.unix_us = 1000 * self.last_boot_ms
                 self.alt_amsl_m = m.alt / 1000.0
                 self._gpi.append((m.time_boot_ms, m.lat * 1e-7, m.lon * 1e-7, m.alt / 1000.0,
                                   m.vx / 100.0, m.vy / 100.0, m.vz / 100.0))
@@ -323,7 +368,9 @@ class Pilot:
                                     if math.isfinite(self.alt_amsl_m) else math.nan)
                 self._air.append((self.last_boot_ms, tas))
             elif t == "SYSTEM_TIME":
-                if m.time_unix_usec > 0:
+                if self.airborne_home is not None:  # the physics clock: time_boot
+                    self._offsets.append(0.0)
+                elif m.time_unix_usec > 0:
                     self.unix_us = int(m.time_unix_usec)
                     self._offsets.append(float(m.time_unix_usec) - 1000.0 * m.time_boot_ms)
             elif t == "STATUSTEXT":
@@ -337,8 +384,10 @@ class Pilot:
 
     def step(self, now: float) -> None:
         """Send what the phase needs now."""
-        if self.phase is PilotPhase.TAKING_OFF and self.mode == PlaneMode.GUIDED \
-                and self.unix_us:
+        airborne = self.airborne_home is not None
+        if self.mode == PlaneMode.GUIDED and self.unix_us and (
+                self.phase is PilotPhase.TAKING_OFF or
+                (airborne and self.phase is PilotPhase.ARMING and self.armed)):
             self.guided_unix_us = self.unix_us
             self._enter(PilotPhase.GUIDED)
             return
@@ -348,6 +397,8 @@ class Pilot:
             if self.mode is not None:
                 self._ask_streams()
                 self._enter(PilotPhase.ARMING)
+        elif self.phase is PilotPhase.ARMING and airborne:
+            self._arm_airborne(now)
         elif self.phase is PilotPhase.ARMING:
             if self.armed:
                 self.set_mode(PlaneMode.TAKEOFF)
@@ -362,6 +413,20 @@ class Pilot:
                 self.set_mode(PlaneMode.GUIDED)
             elif self.mode != PlaneMode.TAKEOFF:
                 self.set_mode(PlaneMode.TAKEOFF)
+
+    def _arm_airborne(self, now: float) -> None:
+        """In flight from the start (JSBSim physics): home to the origin, GUIDED, then arm,
+        retried while ArduPlane refuses (until its EKF uses GPS); once ArduPlane is armed the
+        physics hands it the aircraft."""
+        assert self.airborne_home is not None
+        self._next_try = now + self.retry_s
+        self._ask_streams()
+        lat, lon, alt = self.airborne_home
+        self._command(179, 0.0, 0.0, 0.0, 0.0, lat, lon, alt)  # MAV_CMD_DO_SET_HOME
+        if self.mode != PlaneMode.GUIDED:
+            self.set_mode(PlaneMode.GUIDED)
+        elif not self.armed:
+            self._command(400, 1.0)  # MAV_CMD_COMPONENT_ARM_DISARM
 
     def failure(self, now: float, opts: ArduPlaneOptions) -> str | None:
         """Why this aircraft did not get to GUIDED in time, or None."""
@@ -434,27 +499,39 @@ def run_arduplane_session(opts: ArduPlaneOptions) -> dict[str, Any]:
             pilot_ports = find_free_udp_ports(len(ids), opts.host)
             instances = pick_instances(len(ids))
             py = [sys.executable, "-m", "cpf_guidance"]
+            jsbsim = opts.physics is Physics.JSBSIM
+            o = mission.origin
+            home = (o.lat_deg, o.lon_deg, o.alt_m) if jsbsim else None
             companion_argv = {}
             for a, port in zip(mission.aircraft, pilot_ports, strict=True):
                 pilots[a.id] = Pilot(a.id, port, opts.host, tlogs / f"pilot_{a.id}.tlog",
-                                     a.altitude_m, mission.origin.alt_m)
+                                     a.altitude_m, mission.origin.alt_m, home)
                 companion_argv[a.id] = [
                     *py, "companion", "--mission", str(session_mission), "--aircraft", str(a.id),
                     "--autopilot", f"udpin://{opts.host}:{a.link.autopilot_port}",
-                    "--clock", "unix", "--log-dir", str(logs), "--tlog-dir", str(tlogs),
+                    *(["--clock", "autopilot", "--lockstep"] if jsbsim else ["--clock", "unix"]),
+                    "--log-dir", str(logs), "--tlog-dir", str(tlogs),
                     "--report-json", "--exit-with-parent"]
+            serial1 = {a.id: a.link.autopilot_port for a in mission.aircraft}
+            if jsbsim:
+                physics = start_physics(opts, mission, session_mission, instances, logs)
+                children.append(physics)
+                serial1 = _wait_physics_ready(physics, opts)
             for a, n, port in zip(mission.aircraft, instances, pilot_ports, strict=True):
                 work = out / f"arduplane_{a.id}"
                 work.mkdir(exist_ok=True)
                 parm = work / "cpf.parm"
-                parm.write_text(parameter_text(mission, a.id))
-                argv = sitl_argv(opts, a.id, n, parm, a.link.autopilot_port, port)
-                _start_after_whole_second()
+                parm.write_text(parameter_text(mission, a.id, opts.physics))
+                argv = sitl_argv(opts, a.id, n, parm, serial1[a.id], port)
+                if not jsbsim:
+                    _start_after_whole_second()
                 children.append(_ArduPlaneChild(f"arduplane_{a.id}", argv, logs, work))
             outcome, reason, t0_unix_us, end_unix_us = _fly(opts, mission, children, pilots,
                                                             companion_argv, logs, wall0)
         except (KeyboardInterrupt, _Interrupted):
             outcome, reason = RunOutcome.INTERRUPTED, "interrupted (Ctrl-C or SIGTERM)"
+        except _PhysicsFailed as exc:
+            outcome, reason = RunOutcome.CHILD_DIED, str(exc)
         finally:
             previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
             try:
@@ -471,6 +548,39 @@ def run_arduplane_session(opts: ArduPlaneOptions) -> dict[str, Any]:
     wall_s = time.perf_counter() - wall0
     return _write_results(out, mission, opts, pilots, outcome, reason, wall_s, codes,
                           t0_unix_us, end_unix_us)
+
+
+def start_physics(opts: ArduPlaneOptions, mission: Mission, session_mission: Path,
+                  instances: list[int], logs: Path) -> _Child:
+    """The physics process (:mod:`cpf_guidance.session.json_physics`) serving every
+    ArduPlane, relaying every companion's link in lockstep."""
+    argv = [sys.executable, "-m", "cpf_guidance.session.json_physics", str(session_mission),
+            "--log-dir", str(logs), "--host", opts.host, "--exit-with-parent"]
+    for a, n in zip(mission.aircraft, instances, strict=True):
+        argv += ["--aircraft", f"{a.id}:{n}:{a.link.autopilot_port}"]
+    return _Child("physics", argv, logs)
+
+
+def _wait_physics_ready(physics: _Child, opts: ArduPlaneOptions) -> dict[int, int]:
+    """Aircraft id → the physics' relay port for its ArduPlane's SERIAL1, once it is up."""
+    deadline = time.monotonic() + opts.boot_timeout_s
+    while "ready" not in physics.last:
+        if not physics.running:
+            physics.read()
+            if "ready" in physics.last:
+                break
+            raise _PhysicsFailed(f"the physics process exited with code "
+                                 f"{physics.proc.returncode}: {physics.stderr_tail()}")
+        if time.monotonic() > deadline:
+            raise _PhysicsFailed(f"the physics process was not ready in "
+                                 f"{opts.boot_timeout_s:g} s")
+        select.select([physics], [], [], 0.25)
+        physics.read()
+    return {int(k): int(v) for k, v in physics.last["ready"]["serial1_ports"].items()}
+
+
+class _PhysicsFailed(RuntimeError):
+    """The physics process did not start."""
 
 
 def _fly(opts: ArduPlaneOptions, mission: Mission, children: list[_Child],
@@ -499,6 +609,10 @@ def _fly(opts: ArduPlaneOptions, mission: Mission, children: list[_Child],
                 c.read()
                 return RunOutcome.CHILD_DIED, (f"{c.name} exited with code "
                                                f"{c.proc.returncode}: {c.stderr_tail()}"), t0, None
+            lost = c.last.get("lost") if c.name == "physics" else None
+            if lost:
+                return (RunOutcome(lost["outcome"]),
+                        f"aircraft {lost['aircraft']}: {lost['detail']}", t0, None)
         for aid, p in pilots.items():
             if aid in companion_argv and p.mode is not None:
                 children.append(_Child(f"companion_{aid}", companion_argv.pop(aid), logs))
@@ -627,8 +741,10 @@ def _write_results(out: Path, mission: Mission, opts: ArduPlaneOptions,
         "autopilot": "arduplane",
         "physics": opts.physics.value,
         "binary": str(opts.binary),
-        "lockstep": False,
+        "lockstep": opts.physics is Physics.JSBSIM,
+        "clock": "time_boot" if opts.physics is Physics.JSBSIM else "gps_unix",
         "t0_unix_us": t0_unix_us,
+        "json_physics": R.read_json(logs / "physics.json"),
         "unix_offsets_us": {str(aid): tr.unix_offset_us for aid, tr in tracks.items()},
         "exit_codes": codes,
         "ports": {str(a.id): {"autopilot": a.link.autopilot_port,
