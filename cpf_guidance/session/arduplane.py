@@ -325,6 +325,7 @@ class Pilot:
         self.unix_us = 0  # the latest SYSTEM_TIME (airborne: the latest time_boot)
         self.airborne_home = airborne_home
         self.retry_s = ARM_RETRY_S if airborne_home is None else AIRBORNE_RETRY_S
+        self._guided_asked = False
 
     def fileno(self) -> int:
         return self.conn.port.fileno()
@@ -391,6 +392,10 @@ class Pilot:
             self.guided_unix_us = self.unix_us
             self._enter(PilotPhase.GUIDED)
             return
+        if airborne and self.phase is PilotPhase.ARMING and self.armed \
+                and self.mode == PlaneMode.FBWA and not self._guided_asked:
+            self._guided_asked = True  # at once: FBWA holds the throttle at the pilot's
+            self.set_mode(PlaneMode.GUIDED)
         if now < self._next_try:
             return
         if self.phase is PilotPhase.BOOTING:
@@ -415,17 +420,22 @@ class Pilot:
                 self.set_mode(PlaneMode.TAKEOFF)
 
     def _arm_airborne(self, now: float) -> None:
-        """In flight from the start (JSBSim physics): home to the origin, GUIDED, then arm,
-        retried while ArduPlane refuses (until its EKF uses GPS); once ArduPlane is armed the
-        physics hands it the aircraft."""
+        """In flight from the start (JSBSim physics): home to the origin, FBWA, arm
+        (retried while ArduPlane refuses, until its EKF uses GPS), then GUIDED. Once
+        ArduPlane is armed the physics hands it the aircraft. Armed in GUIDED, ArduPlane
+        would hold its throttle at zero until it had lost 10 m (its take-off throttle
+        suppression; measured: a 35 m dive); FBWA lets the pilot's throttle through,
+        which clears that."""
         assert self.airborne_home is not None
         self._next_try = now + self.retry_s
         self._ask_streams()
         lat, lon, alt = self.airborne_home
         self._command(179, 0.0, 0.0, 0.0, 0.0, lat, lon, alt)  # MAV_CMD_DO_SET_HOME
-        if self.mode != PlaneMode.GUIDED:
+        if self.armed:
             self.set_mode(PlaneMode.GUIDED)
-        elif not self.armed:
+        elif self.mode != PlaneMode.FBWA:
+            self.set_mode(PlaneMode.FBWA)
+        else:
             self._command(400, 1.0)  # MAV_CMD_COMPONENT_ARM_DISARM
 
     def failure(self, now: float, opts: ArduPlaneOptions) -> str | None:

@@ -100,7 +100,7 @@ _STRIPPED = frozenset({LOCKSTEP_ACK_ID, LOCKSTEP_SENT_ID})  # ArduPlane knows no
 TRUTH_COLUMNS = ("t_us", "released", "north_m", "east_m", "alt_m", "course_rad",
                  "groundspeed_mps", "airspeed_mps", "roll_rad", "pitch_rad", "yaw_rad",
                  "vd_mps", "throttle_norm", "aileron_norm", "elevator_norm", "rudder_norm",
-                 "wind_n_mps", "wind_e_mps")
+                 "wind_n_mps", "wind_e_mps", "alpha_rad", "beta_rad")
 
 
 # --------------------------------------------------------------------------- frames
@@ -428,7 +428,7 @@ class JsonPhysics:
                        st.alt_m, st.course_rad, st.groundspeed_mps, st.airspeed_mps,
                        st.roll_rad, st.pitch_rad, st.yaw_rad, st.vd_mps, st.throttle_norm,
                        st.aileron_norm, st.elevator_norm, st.rudder_norm, st.wind_n_mps,
-                       st.wind_e_mps))
+                       st.wind_e_mps, st.alpha_rad, st.beta_rad))
 
     def run(self, signals: StopSignals, report: JsonLines) -> None:
         parent = ParentWatch(self.opts.exit_with_parent)
