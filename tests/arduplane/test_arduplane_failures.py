@@ -13,7 +13,7 @@ from arduplane_helpers import BINARY, ROOT, mission_file, needs_arduplane, wait_
 from sitl_helpers import sigkill_when_ready
 
 from cpf_guidance.mission import load_mission
-from cpf_guidance.session.arduplane import ArduPlaneOptions, run_arduplane_session
+from cpf_guidance.session.arduplane import ArduPlaneOptions, Physics, run_arduplane_session
 
 pytestmark = needs_arduplane
 
@@ -24,7 +24,8 @@ def test_arming_refused_ends_the_run_with_arduplanes_reason(tmp_path):
     safety.write_text("BRD_SAFETY_DEFLT 1\n")
     out = tmp_path / "run"
     s = run_arduplane_session(ArduPlaneOptions(
-        load_mission(mission_file(tmp_path, aircraft=1)), out, Path(BINARY), defaults=safety,
+        load_mission(mission_file(tmp_path, aircraft=1)), out, Path(BINARY), Physics.BUILTIN,
+        defaults=safety,
         plots=False, boot_timeout_s=40.0))
     assert s["outcome"] == "timeout"
     assert s["reason"].startswith("aircraft 1: ArduPlane refused to arm for 40 s: ")
@@ -37,7 +38,8 @@ def test_an_arduplane_that_dies_ends_the_run(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "cpf_guidance", "sitl",
                              str(mission_file(tmp_path, aircraft=1)), "--autopilot", "arduplane",
-                             "--out", str(out), "--no-plots", "--quiet"], cwd=ROOT,
+                             "--physics", "builtin", "--out", str(out), "--no-plots", "--quiet"],
+                            cwd=ROOT,
                             stderr=subprocess.PIPE, text=True)
     # the companion starts once ArduPlane's heartbeat has come: ArduPlane is up
     assert sigkill_when_ready(proc, out / "logs" / "companion_1.stderr", out,

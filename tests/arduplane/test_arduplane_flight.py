@@ -15,6 +15,7 @@ from arduplane_helpers import (
 from sitl_helpers import read_tlog
 
 pytestmark = needs_arduplane
+BUILTIN = ("--physics", "builtin")
 
 
 def _after(rows, t_s: float, name: str) -> np.ndarray:
@@ -34,7 +35,7 @@ def _common_checks(res, out) -> dict:
 
 def test_one_aircraft_engages_and_converges(tmp_path):
     out = tmp_path / "run"
-    res = run_cpf_sitl(mission_file(tmp_path, aircraft=1, duration_s=30.0), out)
+    res = run_cpf_sitl(mission_file(tmp_path, aircraft=1, duration_s=30.0), out, *BUILTIN)
     s = _common_checks(res, out)
     rows = read_rows(out, 1)
     assert rows[-1]["t_s"] == pytest.approx(30.0, abs=0.1)
@@ -49,7 +50,7 @@ def test_one_aircraft_engages_and_converges(tmp_path):
 
 def test_three_hold_the_formation(tmp_path):
     out = tmp_path / "run"
-    res = run_cpf_sitl(mission_file(tmp_path, aircraft=3, duration_s=90.0), out)
+    res = run_cpf_sitl(mission_file(tmp_path, aircraft=3, duration_s=90.0), out, *BUILTIN)
     s = _common_checks(res, out)
     rows = {aid: read_rows(out, aid) for aid in (1, 2, 3)}
     # along-track positions of the aircraft (north: the lines head North, s_i = 0)
@@ -72,7 +73,7 @@ def test_mode_change_away_from_guided_and_back(tmp_path):
     m = mission_file(tmp_path, aircraft=1, duration_s=end_s, faults=[
         {"t_s": leave_s, "kind": "leave_guided", "aircraft": 1, "duration_s": back_s - leave_s,
          "mode": "LOITER"}])
-    s = _common_checks(run_cpf_sitl(m, out), out)
+    s = _common_checks(run_cpf_sitl(m, out, *BUILTIN), out)
     acks = s["session"]["pilot"]["1"]["acks"]
     assert acks.get("176:0", 0) >= 4  # TAKEOFF, GUIDED, LOITER, GUIDED: all accepted
     rows = read_rows(out, 1)

@@ -57,11 +57,19 @@ def test_binary_from_the_environment(tmp_path, capsys, monkeypatch):
     assert "nowhere: no such file" in err
 
 
-def test_jsbsim_physics_not_yet(tmp_path, capsys):
+def test_jsbsim_physics_needs_the_airframes_parameter_file(tmp_path, capsys, monkeypatch):
+    """--physics jsbsim flies an airframe only with the ArduPlane parameter file the project
+    ships for it (aircraft/<name>/arduplane.parm: cpfuav has one, c172p none)."""
+    from cpf_guidance.sitl import arduplane as A
+    assert A.airframe_parameter_file("cpfuav") is not None
+    assert A.airframe_parameter_file("c172p") is None
+    assert A.arduplane_problems(load_mission(DEFAULT), A.Physics.JSBSIM) == []
+    monkeypatch.setattr(A, "airframe_parameter_file", lambda name: None)
     binary = _fake_binary(tmp_path, stat.S_IRWXU)
     err = _refused(capsys, ["sitl", str(DEFAULT), "--autopilot", "arduplane", "--arduplane",
                             str(binary), "--physics", "jsbsim", "--out", str(tmp_path / "run")])
-    assert "--physics jsbsim" in err and "not there yet" in err and "--physics builtin" in err
+    assert "aircraft[0].airframe: airframe 'cpfuav' ships no ArduPlane parameter file " \
+           "(aircraft/cpfuav/arduplane.parm; --physics jsbsim)" in err
 
 
 def test_faults_other_than_leave_guided(tmp_path, capsys):
