@@ -52,7 +52,10 @@ def test_one_aircraft_engages_and_converges(tmp_path):
     _checks(res, out, 1)
     rows = read_rows(out, 1)
     assert abs(rows[-1]["t_s"] - 60.0) < 0.1
-    assert all(math.isfinite(r["gamma_m"]) for r in rows if r["t_s"] >= 1.0)
+    # the companion commands from its first frame in GUIDED (within ArduPlane's 1 Hz
+    # HEARTBEAT of the pilot seeing GUIDED) to the end
+    idle = [r["t_s"] for r in rows if r["t_s"] >= 1.0 and not math.isfinite(r["gamma_m"])]
+    assert idle == [], idle[:10]
     xt = _after(rows, 45.0, "cross_track_m")
     assert np.max(np.abs(xt)) < 2.0  # measured 0.2 m from 45 s
     alt = _after(rows, 45.0, "alt_m")
