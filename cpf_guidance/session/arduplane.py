@@ -732,6 +732,50 @@ def build_team_log(mission: Mission, logs: Path, tracks: dict[int, Track], t0_un
     return log, missing
 
 
+def physics_tracks(mission: Mission, logs: Path) -> dict[int, Track]:
+    """The JSBSim physics' truth of each aircraft (``physics_truth_<id>.rec``, one row a
+    guidance frame of physics time) as the pilot's :class:`Track` of it would read: on
+    ArduPlane's time_boot (physics time plus the physics' measured time_boot offset of that
+    aircraft), geodetic by the project's geodesy, true airspeed."""
+    res = R.read_json(logs / "physics.json") or {}
+    o = mission.origin
+    plane = tangent_plane(o.lat_deg, o.lon_deg, o.alt_m)
+    out = {}
+    for a in mission.aircraft:
+        try:
+            head, rows = R.read_records(logs / f"physics_truth_{a.id}.rec")
+        except (OSError, ValueError):
+            continue
+        off = ((res.get("aircraft", {}).get(str(a.id)) or {}).get("boot_offset_us")
+               or {}).get("median")
+        if off is None or not len(rows):
+            continue
+        c = {k: i for i, k in enumerate(head["columns"])}
+        boot_ms = (rows[:, c["t_us"]] + off) / 1000.0
+        geo = np.array([plane.local_to_geodetic(n, e, h) for n, e, h in
+                        rows[:, [c["north_m"], c["east_m"], c["alt_m"]]]])
+        gs, crs = rows[:, c["groundspeed_mps"]], rows[:, c["course_rad"]]
+        gpi = np.column_stack([boot_ms, geo, gs * np.cos(crs), gs * np.sin(crs),
+                               rows[:, c["vd_mps"]]])
+        out[a.id] = Track(gpi, np.column_stack([boot_ms, rows[:, c["roll_rad"]]]),
+                          np.column_stack([boot_ms, rows[:, c["airspeed_mps"]]]), 0.0)
+    return out
+
+
+def _truth_figures(mission: Mission, logs: Path, t0_us: int | None, end_us: int | None,
+                   outcome: RunOutcome, wall_s: float) -> dict[str, Any] | None:
+    """The summary's formation and aircraft figures from the physics truth (JSBSim
+    physics), on the same frames as those from the autopilot's GPS."""
+    if t0_us is None or end_us is None or end_us <= t0_us:
+        return None
+    tracks = physics_tracks(mission, logs)
+    if not tracks:
+        return None
+    log, _ = build_team_log(mission, logs, tracks, t0_us, end_us)
+    s = summarize(log, model="jsbsim-truth", transport="udp", wall_s=wall_s, outcome=outcome)
+    return {"converged": s["converged"], "formation": s["formation"], "aircraft": s["aircraft"]}
+
+
 def _write_results(out: Path, mission: Mission, opts: ArduPlaneOptions,
                    pilots: dict[int, Pilot], outcome: RunOutcome, reason: str, wall_s: float,
                    codes: dict[str, int], t0_unix_us: int | None,
@@ -755,6 +799,8 @@ def _write_results(out: Path, mission: Mission, opts: ArduPlaneOptions,
         "clock": "time_boot" if opts.physics is Physics.JSBSIM else "gps_unix",
         "t0_unix_us": t0_unix_us,
         "json_physics": R.read_json(logs / "physics.json"),
+        "physics_truth": _truth_figures(mission, logs, t0_unix_us, end_unix_us, outcome, wall_s)
+        if opts.physics is Physics.JSBSIM else None,
         "unix_offsets_us": {str(aid): tr.unix_offset_us for aid, tr in tracks.items()},
         "exit_codes": codes,
         "ports": {str(a.id): {"autopilot": a.link.autopilot_port,
