@@ -61,6 +61,8 @@ from cpf_guidance.core.atmosphere import eas2tas_isa
 from cpf_guidance.mission.faults import FaultTimeline
 from cpf_guidance.core.geodesy import tangent_plane
 from cpf_guidance.wire.arduplane import PlaneMode
+from cpf_guidance.wire.codec import LinkCodec
+from cpf_guidance.wire.lockstep import lockstep_ack
 from cpf_guidance.wire.udp import find_free_udp_ports
 from cpf_guidance.mission import FaultKind, Mission, airframe_limits, airframe_spec
 from cpf_guidance.resources import aircraft_root
@@ -90,7 +92,7 @@ __all__ = [
 ]
 
 ARM_RETRY_S = 2.0  # the pilot asks again this often while arming is refused
-AIRBORNE_RETRY_S = 0.25  # the same, JSBSim physics (faster than real time)
+AIRBORNE_RETRY_S = 0.25  # the same, JSBSim physics: s of ArduPlane's time_boot
 GUIDED_BELOW_M = 8.0  # GUIDED once the aircraft is this close below its take-off altitude
 PILOT_SYSTEM_ID, PILOT_COMPONENT_ID = 255, 190  # a ground station's ids
 JSON_SPEEDUP = 1000  # ArduPlane's pacing against the wall clock: never (the physics paces)
@@ -326,9 +328,21 @@ class Pilot:
         self.airborne_home = airborne_home
         self.retry_s = ARM_RETRY_S if airborne_home is None else AIRBORNE_RETRY_S
         self._guided_asked = False
+        self._acked_ms = 0
+        self._codec = LinkCodec(PILOT_SYSTEM_ID, PILOT_COMPONENT_ID)
 
     def fileno(self) -> int:
         return self.conn.port.fileno()
+
+    def ack(self) -> None:
+        """Airborne (JSBSim physics, the pilot's link relayed by the physics in lockstep):
+        done with the newest GLOBAL_POSITION_INT read, after every command it led to; the
+        physics waits for this, so the pilot's commands land at simulated times that depend
+        on the telemetry only."""
+        if self.airborne_home is None or self.last_boot_ms <= self._acked_ms:
+            return
+        self._acked_ms = self.last_boot_ms
+        self.conn.write(self._codec.encode(lockstep_ack(1000 * self.last_boot_ms, self.aid)))
 
     def _command(self, command: int, *params: float) -> None:
         p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
@@ -346,8 +360,11 @@ class Pilot:
         self.phase_since = time.monotonic()
         self._next_try = 0.0
 
-    def read(self) -> None:
-        """Take every message waiting on the link (non-blocking)."""
+    def read(self) -> bool:
+        """Take every message waiting on the link (non-blocking); airborne, only up to and
+        including the next GLOBAL_POSITION_INT (then True): the pilot decides on each frame
+        with what ArduPlane sent up to it, as the physics holds the world until the frame is
+        acknowledged (:meth:`ack`)."""
         while (m := self.conn.recv_msg()) is not None:
             if m.get_srcSystem() != self.aid or m.get_srcComponent() != AUTOPILOT_COMPONENT_ID:
                 continue  # (the companion's heartbeat is routed to this link too)
@@ -362,6 +379,8 @@ class Pilot:
                 self.alt_amsl_m = m.alt / 1000.0
                 self._gpi.append((m.time_boot_ms, m.lat * 1e-7, m.lon * 1e-7, m.alt / 1000.0,
                                   m.vx / 100.0, m.vy / 100.0, m.vz / 100.0))
+                if self.airborne_home is not None:
+                    return True
             elif t == "ATTITUDE":
                 self._roll.append((m.time_boot_ms, m.roll))
             elif t == "VFR_HUD":  # equivalent airspeed: to true airspeed (ISA), as the truth
@@ -382,10 +401,14 @@ class Pilot:
             elif t == "COMMAND_ACK":
                 key = f"{m.command}:{m.result}"
                 self.acks[key] = self.acks.get(key, 0) + 1
+        return False
 
     def step(self, now: float) -> None:
-        """Send what the phase needs now."""
+        """Send what the phase needs now (``now``: wall time, s; airborne, ArduPlane's
+        time_boot is the pilot's clock instead)."""
         airborne = self.airborne_home is not None
+        if airborne:
+            now = self.last_boot_ms / 1000.0
         if self.mode == PlaneMode.GUIDED and self.unix_us and (
                 self.phase is PilotPhase.TAKING_OFF or
                 (airborne and self.phase is PilotPhase.ARMING and self.armed)):
@@ -523,16 +546,18 @@ def run_arduplane_session(opts: ArduPlaneOptions) -> dict[str, Any]:
                     "--log-dir", str(logs), "--tlog-dir", str(tlogs),
                     "--report-json", "--exit-with-parent"]
             serial1 = {a.id: a.link.autopilot_port for a in mission.aircraft}
+            serial2 = dict(zip(ids, pilot_ports, strict=True))
             if jsbsim:
-                physics = start_physics(opts, mission, session_mission, instances, logs)
+                physics = start_physics(opts, mission, session_mission, instances, serial2,
+                                        logs)
                 children.append(physics)
-                serial1 = _wait_physics_ready(physics, opts)
-            for a, n, port in zip(mission.aircraft, instances, pilot_ports, strict=True):
+                serial1, serial2 = _wait_physics_ready(physics, opts)
+            for a, n in zip(mission.aircraft, instances, strict=True):
                 work = out / f"arduplane_{a.id}"
                 work.mkdir(exist_ok=True)
                 parm = work / "cpf.parm"
                 parm.write_text(parameter_text(mission, a.id, opts.physics))
-                argv = sitl_argv(opts, a.id, n, parm, serial1[a.id], port)
+                argv = sitl_argv(opts, a.id, n, parm, serial1[a.id], serial2[a.id])
                 if not jsbsim:
                     _start_after_whole_second()
                 children.append(_ArduPlaneChild(f"arduplane_{a.id}", argv, logs, work))
@@ -549,7 +574,8 @@ def run_arduplane_session(opts: ArduPlaneOptions) -> dict[str, Any]:
             finally:
                 signal.signal(signal.SIGINT, previous)
                 for p in pilots.values():
-                    p.read()
+                    while p.read():  # (airborne: frame by frame)
+                        pass
                     p.close()
     finally:
         signal.signal(signal.SIGTERM, old_term)
@@ -561,18 +587,20 @@ def run_arduplane_session(opts: ArduPlaneOptions) -> dict[str, Any]:
 
 
 def start_physics(opts: ArduPlaneOptions, mission: Mission, session_mission: Path,
-                  instances: list[int], logs: Path) -> _Child:
+                  instances: list[int], pilot_ports: dict[int, int], logs: Path) -> _Child:
     """The physics process (:mod:`cpf_guidance.session.json_physics`) serving every
-    ArduPlane, relaying every companion's link in lockstep."""
+    ArduPlane, relaying every companion's link and the pilot's in lockstep."""
     argv = [sys.executable, "-m", "cpf_guidance.session.json_physics", str(session_mission),
             "--log-dir", str(logs), "--host", opts.host, "--exit-with-parent"]
     for a, n in zip(mission.aircraft, instances, strict=True):
-        argv += ["--aircraft", f"{a.id}:{n}:{a.link.autopilot_port}"]
+        argv += ["--aircraft", f"{a.id}:{n}:{a.link.autopilot_port}:{pilot_ports[a.id]}"]
     return _Child("physics", argv, logs)
 
 
-def _wait_physics_ready(physics: _Child, opts: ArduPlaneOptions) -> dict[int, int]:
-    """Aircraft id → the physics' relay port for its ArduPlane's SERIAL1, once it is up."""
+def _wait_physics_ready(physics: _Child, opts: ArduPlaneOptions
+                        ) -> tuple[dict[int, int], dict[int, int]]:
+    """Aircraft id → the physics' relay port for its ArduPlane's SERIAL1 (the companion's
+    link), and for its SERIAL2 (the pilot's), once the physics is up."""
     deadline = time.monotonic() + opts.boot_timeout_s
     while "ready" not in physics.last:
         if not physics.running:
@@ -586,7 +614,9 @@ def _wait_physics_ready(physics: _Child, opts: ArduPlaneOptions) -> dict[int, in
                                  f"{opts.boot_timeout_s:g} s")
         select.select([physics], [], [], 0.25)
         physics.read()
-    return {int(k): int(v) for k, v in physics.last["ready"]["serial1_ports"].items()}
+    ready = physics.last["ready"]
+    return ({int(k): int(v) for k, v in ready["serial1_ports"].items()},
+            {int(k): int(v) for k, v in ready["serial2_ports"].items()})
 
 
 class _PhysicsFailed(RuntimeError):
@@ -605,14 +635,17 @@ def _fly(opts: ArduPlaneOptions, mission: Mission, children: list[_Child],
     0.1 s of its start, which a companion already listening counts as junk)."""
     duration_us = int(round(mission.session.duration_s * 1e6))
     timeline = FaultTimeline(mission)
-    changes = sorted(timeline.mode_changes.items())
+    # each aircraft's mode changes, applied when its own clock reaches them
+    changes = {aid: sorted((t, ch.mode) for t, chs in timeline.mode_changes.items()
+                           for ch in chs if ch.aircraft == aid) for aid in pilots}
     t0: int | None = None
     last_line = 0.0
     while True:
         watch = [*pilots.values(), *[c for c in children if c.proc.stdout is not None]]
         ready, _, _ = select.select(watch, [], [], 0.1)
         for r in ready:
-            r.read()
+            if not isinstance(r, Pilot):
+                r.read()
         now = time.monotonic()
         for c in children:
             if not c.running:
@@ -626,20 +659,23 @@ def _fly(opts: ArduPlaneOptions, mission: Mission, children: list[_Child],
         for aid, p in pilots.items():
             if aid in companion_argv and p.mode is not None:
                 children.append(_Child(f"companion_{aid}", companion_argv.pop(aid), logs))
-            p.step(now)
+            while True:  # airborne: frame by frame (each GLOBAL_POSITION_INT), see Pilot.read
+                framed = p.read()
+                p.step(now)
+                if t0 is None and all(q.guided_unix_us is not None for q in pilots.values()):
+                    t0 = max(q.guided_unix_us for q in pilots.values())
+                mine = changes[aid]
+                while t0 is not None and mine and mine[0][0] <= p.unix_us - t0:
+                    p.set_mode(PlaneMode[mine.pop(0)[1]])
+                p.ack()  # (JSBSim physics) after every command of the frame
+                if not framed:
+                    break
             why = p.failure(now, opts)
             if why:
                 return RunOutcome.TIMEOUT, why, t0, None
-        if t0 is None and all(p.guided_unix_us is not None for p in pilots.values()):
-            t0 = max(p.guided_unix_us for p in pilots.values())
         team_unix = min(p.unix_us for p in pilots.values())
-        if t0 is not None:
-            t_us = team_unix - t0
-            while changes and changes[0][0] <= t_us:
-                for ch in changes.pop(0)[1]:
-                    pilots[ch.aircraft].set_mode(PlaneMode[ch.mode])
-            if t_us >= duration_us:
-                return RunOutcome.COMPLETED, "", t0, t0 + duration_us
+        if t0 is not None and team_unix - t0 >= duration_us:
+            return RunOutcome.COMPLETED, "", t0, t0 + duration_us
         wall = time.perf_counter() - wall0
         if opts.timeout_s is not None and wall > opts.timeout_s:
             return RunOutcome.TIMEOUT, f"session wall-time limit of {opts.timeout_s:g} s", t0, None

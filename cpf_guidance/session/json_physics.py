@@ -12,10 +12,14 @@ every ArduPlane has sent its servo packet for it (the first round waits for the 
 ArduPlane to start, so every ArduPlane's clock is the physics clock) and once no companion
 owes an acknowledgement (below). Replies go out in aircraft order.
 
-Lockstep with the companions. Each companion's autopilot link runs through this process
-(:class:`CompanionRelay`): ArduPlane's SERIAL1 is a ``udpclient`` to the relay's ArduPlane
-port, and the relay sends ArduPlane's datagrams on, unchanged, to the companion's ``udpin``
-port, and the companion's datagrams back to the address ArduPlane writes from. The
+Lockstep with the companions (and the session's pilot). Each companion's autopilot link
+runs through this process (:class:`CompanionRelay`): ArduPlane's SERIAL1 is a
+``udpclient`` to the relay's ArduPlane port, and the relay sends ArduPlane's datagrams on,
+unchanged, to the companion's ``udpin`` port, and the companion's datagrams back to the
+address ArduPlane writes from. The session's pilot link (SERIAL2) is relayed the same way,
+and the pilot acknowledges its frames as a companion does: its commands (home, modes,
+arming, the mission's mode changes) then land at simulated times that depend on nothing
+but the telemetry. The
 companion runs ``--lockstep`` (:mod:`cpf_guidance.link.lockstep`): after each guidance step
 (each new GLOBAL_POSITION_INT) it sends its commands and, last in the same datagram,
 ``CPF_LOCKSTEP_ACK(time_usec = that GLOBAL_POSITION_INT's time_boot_ms · 1000)``. The relay
@@ -48,6 +52,8 @@ Usage (what the session runs)::
 
     python -m cpf_guidance.session.json_physics MISSION --aircraft ID:INSTANCE:COMPANION_PORT
         [...] --log-dir DIR [--rate-hz 200] [--no-lockstep] [--exit-with-parent]
+
+(``--aircraft ID:INSTANCE:COMPANION_PORT:PILOT_PORT`` relays the pilot's link too.)
 """
 
 from __future__ import annotations
@@ -259,12 +265,14 @@ class CompanionRelay:
 # --------------------------------------------------------------------------- the process
 @dataclass(frozen=True, slots=True)
 class PhysicsAircraft:
-    """One aircraft served: its id, its ArduPlane's instance (``-I``), and the companion's
-    autopilot port (None: no companion relayed)."""
+    """One aircraft served: its id, its ArduPlane's instance (``-I``), the companion's
+    autopilot port (None: no companion relayed) and the session pilot's port (None: no
+    pilot relayed; else ArduPlane's SERIAL2 goes through the physics as well)."""
 
     aircraft_id: int
     instance: int
     companion_port: int | None = None
+    pilot_port: int | None = None
 
 
 @dataclass(frozen=True)
@@ -289,7 +297,7 @@ class _Served:
     """One aircraft's sockets and pending packet."""
 
     def __init__(self, spec: PhysicsAircraft, aircraft: ServoFlownAircraft, host: str,
-                 truth: RecordWriter, relay: CompanionRelay | None) -> None:
+                 truth: RecordWriter, relays: dict[str, CompanionRelay]) -> None:
         self.spec = spec
         self.aircraft = aircraft
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -298,7 +306,7 @@ class _Served:
         self.sock.setblocking(False)
         self.pending: tuple[ServoPacket, tuple] | None = None
         self.truth = truth
-        self.relay = relay
+        self.relays = relays  # "companion" (SERIAL1), "pilot" (SERIAL2)
         self.rejects: Counter = Counter()
         self.packets = 0
         self.replaced = 0
@@ -328,9 +336,10 @@ class JsonPhysics:
             truth = RecordWriter(log_dir / f"physics_truth_{spec.aircraft_id}.rec",
                                  TRUTH_COLUMNS, {"aircraft": spec.aircraft_id,
                                                  "rate_hz": opts.rate_hz})
-            relay = None if spec.companion_port is None else CompanionRelay(
-                spec.aircraft_id, opts.host, spec.companion_port, opts.lockstep)
-            self.served.append(_Served(spec, ac, opts.host, truth, relay))
+            relays = {name: CompanionRelay(spec.aircraft_id, opts.host, port, opts.lockstep)
+                      for name, port in (("companion", spec.companion_port),
+                                         ("pilot", spec.pilot_port)) if port is not None}
+            self.served.append(_Served(spec, ac, opts.host, truth, relays))
         self.wall0 = time.perf_counter()
         self.wall_first_round: float | None = None
         self.wait_acks_s = 0.0
@@ -354,10 +363,11 @@ class JsonPhysics:
                 s.replaced += 1
             s.pending = (p, addr)
 
-    def _drain_relay(self, s: _Served, now: float) -> None:
-        r = s.relay
-        if r is None:
-            return
+    def _drain_relays(self, s: _Served, now: float) -> None:
+        for name, r in s.relays.items():
+            self._drain_relay(s, r, name == "companion", now)
+
+    def _drain_relay(self, s: _Served, r: CompanionRelay, clock: bool, now: float) -> None:
         for sock, from_ap in ((r.ap_sock, True), (r.companion_sock, False)):
             while True:
                 try:
@@ -369,7 +379,8 @@ class JsonPhysics:
                     break
                 if from_ap:
                     for ms in r.from_autopilot(data, addr, now):
-                        s.boot_offsets_us.append(ms * 1000 - self.t_us)
+                        if clock:
+                            s.boot_offsets_us.append(ms * 1000 - self.t_us)
                 else:
                     r.from_companion(data)
 
@@ -377,16 +388,16 @@ class JsonPhysics:
     def _owed(self, now: float) -> bool:
         owed = False
         for s in self.served:
-            r = s.relay
-            if r is None or r.owed_us is None:
-                continue
-            if now - r.owed_since > self.opts.ack_timeout_s:
-                r.give_up()
-                print(f"json physics: aircraft {s.spec.aircraft_id}: no lockstep ack for "
-                      f"{self.opts.ack_timeout_s:g} s; not waiting for its companion any more",
-                      file=sys.stderr)
-                continue
-            owed = True
+            for name, r in s.relays.items():
+                if r.owed_us is None:
+                    continue
+                if now - r.owed_since > self.opts.ack_timeout_s:
+                    r.give_up()
+                    print(f"json physics: aircraft {s.spec.aircraft_id}: no lockstep ack for "
+                          f"{self.opts.ack_timeout_s:g} s; not waiting for its {name} any more",
+                          file=sys.stderr)
+                    continue
+                owed = True
         return owed
 
     def _round(self, report: JsonLines) -> None:
@@ -397,7 +408,7 @@ class JsonPhysics:
             packet, addr = s.pending
             s.pending = None
             ac = s.aircraft
-            if not ac.released and s.relay is not None and s.relay.armed:
+            if not ac.released and any(r.armed for r in s.relays.values()):
                 ac.release()
                 report.now(released={"aircraft": s.spec.aircraft_id, "t_us": ac.released_t_us})
             ac.step(packet)
@@ -432,16 +443,18 @@ class JsonPhysics:
 
     def run(self, signals: StopSignals, report: JsonLines) -> None:
         parent = ParentWatch(self.opts.exit_with_parent)
-        report.now(ready={"serial1_ports": {str(s.spec.aircraft_id): s.relay.ap_port
-                                            for s in self.served if s.relay is not None},
+        def ports(name: str) -> dict[str, int]:
+            return {str(s.spec.aircraft_id): s.relays[name].ap_port
+                    for s in self.served if name in s.relays}
+        report.now(ready={"serial1_ports": ports("companion"), "serial2_ports": ports("pilot"),
                           "servo_ports": {str(s.spec.aircraft_id): json_port(s.spec.instance)
                                           for s in self.served},
                           "dt_us": self.dt_us})
         watch = [signals]
         for s in self.served:
             watch.append(s.sock)
-            if s.relay is not None:
-                watch += [s.relay.ap_sock, s.relay.companion_sock]
+            for r in s.relays.values():
+                watch += [r.ap_sock, r.companion_sock]
         waiting_since: float | None = None
         while not signals.stopped and not parent.orphaned():
             ready, _, _ = select.select(watch, [], [], 0.25)
@@ -451,7 +464,7 @@ class JsonPhysics:
             for s in self.served:
                 self._read_servos(s)
             for s in self.served:
-                self._drain_relay(s, now)
+                self._drain_relays(s, now)
             if any(s.pending is None for s in self.served):
                 continue
             if self._owed(now):
@@ -477,8 +490,8 @@ class JsonPhysics:
                  "lost_detail": s.aircraft.vehicle.outcome_detail(),
                  "boot_offset_us": ({"min": offs[0], "median": offs[len(offs) // 2],
                                      "max": offs[-1]} if offs else None)}
-            if s.relay is not None:
-                d["relay"] = dict(s.relay.counts)
+            for name, r in s.relays.items():
+                d[f"{name}_relay"] = dict(r.counts)
             out["aircraft"][str(s.spec.aircraft_id)] = d
         return out
 
@@ -486,8 +499,8 @@ class JsonPhysics:
         for s in self.served:
             s.truth.close()
             s.sock.close()
-            if s.relay is not None:
-                s.relay.close()
+            for r in s.relays.values():
+                r.close()
 
 
 # --------------------------------------------------------------------------- command line
@@ -496,11 +509,12 @@ def _aircraft_arg(text: str) -> PhysicsAircraft:
     try:
         if len(parts) == 2:
             return PhysicsAircraft(int(parts[0]), int(parts[1]))
-        if len(parts) == 3:
-            return PhysicsAircraft(int(parts[0]), int(parts[1]), int(parts[2]))
+        if len(parts) in (3, 4):
+            return PhysicsAircraft(*(int(p) for p in parts))
     except ValueError:
         pass
-    raise argparse.ArgumentTypeError(f"{text!r}: expected ID:INSTANCE[:COMPANION_PORT]")
+    raise argparse.ArgumentTypeError(
+        f"{text!r}: expected ID:INSTANCE[:COMPANION_PORT[:PILOT_PORT]]")
 
 
 def main(argv: list[str] | None = None) -> int:

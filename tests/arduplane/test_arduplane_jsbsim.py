@@ -37,7 +37,8 @@ def _checks(res, out, n: int) -> dict:
         assert a["rejects"] == {}, (aid, a)
         # every GLOBAL_POSITION_INT after the first step was acknowledged: the companion
         # ran in lockstep with the physics (none given up)
-        assert a["relay"]["acks"] > 100 and "ack_timeouts" not in a["relay"], (aid, a)
+        for relay in ("companion_relay", "pilot_relay"):
+            assert a[relay]["acks"] > 100 and "ack_timeouts" not in a[relay], (aid, relay, a)
         # ArduPlane's clock is the physics': time_boot − physics time within a frame
         assert abs(a["boot_offset_us"]["median"]) <= 50_000, (aid, a)
     for aid, c in sess["companions"].items():
