@@ -165,6 +165,7 @@ def fly(binary: str, airframe: str, out: Path, settle_s: float) -> tuple[Path, i
                 msgs = [set_message_interval(i, 50_000, a.id, 1) for i in
                         (cpfmav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                          cpfmav.MAVLINK_MSG_ID_ATTITUDE, cpfmav.MAVLINK_MSG_ID_VFR_HUD)]
+                msgs.append(lockstep_ack(0, a.id, start=True))  # the physics' gate
                 me.sendto(b"".join(codec.encode(x) for x in msgs), peer)
             if gpi is None:
                 continue

@@ -424,6 +424,8 @@ class Pilot:
         if self.phase is PilotPhase.BOOTING:
             if self.mode is not None:
                 self._ask_streams()
+                if airborne:  # the physics' gate waits for this (json_physics, "The gate")
+                    self.conn.write(self._codec.encode(lockstep_ack(0, self.aid, start=True)))
                 self._enter(PilotPhase.ARMING)
         elif self.phase is PilotPhase.ARMING and airborne:
             self._arm_airborne(now)
@@ -451,7 +453,6 @@ class Pilot:
         which clears that."""
         assert self.airborne_home is not None
         self._next_try = now + self.retry_s
-        self._ask_streams()
         lat, lon, alt = self.airborne_home
         self._command(179, 0.0, 0.0, 0.0, 0.0, lat, lon, alt)  # MAV_CMD_DO_SET_HOME
         if self.armed:

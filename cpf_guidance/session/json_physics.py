@@ -34,6 +34,16 @@ wrote before its servo packet is seen first. An ack owed for longer than
 ``ack_timeout_s`` of wall time (a companion killed) ends the wait for that companion
 (counted); it then runs free.
 
+The gate. What a companion or the pilot sends ArduPlane first (its stream requests) sets
+the phase of the streams ArduPlane sends it, hence the times of every later frame. So a
+relay hands ArduPlane nothing before the physics time :data:`GATE_US`, and the world does
+not pass that time until every relay has had its side's ``CPF_LOCKSTEP_ACK(START)`` (sent
+after its start-up requests; or ``gate_timeout_s`` of wall time has passed, counted): what
+came before is delivered at the gate, in order, at the same simulated time in every run.
+While it waits, a relay repeats ArduPlane's last HEARTBEAT to its side every 0.5 s (a
+companion started late learns the autopilot's address from it: ArduPlane sends nothing
+while the world waits).
+
 Release. Each aircraft is held on its trimmed start state by the project's inner loops
 (:class:`~cpf_guidance.vehicles.json_aircraft.ServoFlownAircraft`) until its ArduPlane's
 HEARTBEAT, seen by the relay, says it is armed; from the next round on ArduPlane's outputs
@@ -98,6 +108,7 @@ __all__ = [
 ]
 
 DEFAULT_RATE_HZ = 200.0  # physics steps per second (JSBSim's rate on this road)
+GATE_US = 3_000_000  # physics time at which the relays open (see the module docstring)
 _GPI_ID = cpfmav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
 _HEARTBEAT_ID = cpfmav.MAVLINK_MSG_ID_HEARTBEAT
 _ARMED = cpfmav.MAV_MODE_FLAG_SAFETY_ARMED
@@ -144,17 +155,23 @@ def _payload(frame: bytes, n: int) -> bytes:
     return frame[head:head + min(n, frame[1])].ljust(n, b"\0")
 
 
+def autopilot_heartbeat(data: bytes) -> bytes | None:
+    """The last HEARTBEAT frame of the autopilot (component 1) in ``data``, or None."""
+    out = None
+    for mid, frame in split_frames(data):
+        if mid == _HEARTBEAT_ID and (frame[6] if frame[0] == 0xFD else frame[4]) == \
+                AUTOPILOT_COMPONENT_ID:
+            out = frame
+    return out
+
+
 def autopilot_armed(data: bytes) -> bool | None:
     """What the last autopilot HEARTBEAT (component 1) of ``data`` says of arming: True
     armed, False disarmed, None when ``data`` holds none."""
-    out = None
-    for mid, frame in split_frames(data):
-        if mid != _HEARTBEAT_ID:
-            continue
-        comp = frame[6] if frame[0] == 0xFD else frame[4]
-        if comp == AUTOPILOT_COMPONENT_ID:
-            out = bool(_payload(frame, 7)[6] & _ARMED)  # custom_mode u32, type, autopilot, base_mode
-    return out
+    frame = autopilot_heartbeat(data)
+    if frame is None:
+        return None
+    return bool(_payload(frame, 7)[6] & _ARMED)  # custom_mode u32, type, autopilot, base_mode
 
 
 def gpi_times_ms(data: bytes) -> list[int]:
@@ -185,6 +202,10 @@ class CompanionRelay:
         self.owed_since = 0.0
         self.acked_us: int | None = None
         self.armed = False  # ArduPlane's last HEARTBEAT said armed
+        self.started = False  # the other side's START came
+        self.heartbeat: bytes | None = None  # ArduPlane's last HEARTBEAT frame
+        self._heartbeat_sent = 0.0
+        self.held: list[bytes] | None = [] if lockstep else None  # until the gate opens
         self.codec = LinkCodec(0, 0)
         self.counts: Counter = Counter()
 
@@ -207,9 +228,10 @@ class CompanionRelay:
         """ArduPlane's datagram: passed on; its GLOBAL_POSITION_INT times (ms)."""
         self.ap_addr = addr
         self.counts["from_autopilot"] += 1
-        armed = autopilot_armed(data)
-        if armed is not None:
-            self.armed = armed
+        hb = autopilot_heartbeat(data)
+        if hb is not None:
+            self.heartbeat = hb
+            self.armed = bool(autopilot_armed(hb))
         times = gpi_times_ms(data)
         if times and self.in_lockstep:
             if self.owed_us is None:
@@ -232,18 +254,53 @@ class CompanionRelay:
                 continue
             keep.append(frame)
         body = b"".join(keep)
-        if body and self.ap_addr is not None:
-            try:
-                self.ap_sock.sendto(body, self.ap_addr)
-            except OSError:
-                self.counts["send_errors"] += 1
+        if not body:
+            return
+        if self.held is not None:
+            self.held.append(body)
+            return
+        self._to_autopilot(body)
+
+    def _to_autopilot(self, body: bytes) -> None:
+        if self.ap_addr is None:
+            self.counts["before_autopilot"] += 1
+            return
+        try:
+            self.ap_sock.sendto(body, self.ap_addr)
+        except OSError:
+            self.counts["send_errors"] += 1
+
+    def remind(self, now: float, every_s: float = 0.5) -> None:
+        """At the gate, before the other side's START: ArduPlane's last HEARTBEAT again,
+        every ``every_s`` of wall time (a ``udpin`` companion started late learns the
+        autopilot's address from it; ArduPlane itself sends nothing while the world
+        waits)."""
+        if self.heartbeat is None or now - self._heartbeat_sent < every_s:
+            return
+        self._heartbeat_sent = now
+        self.counts["gate_heartbeats"] += 1
+        try:
+            self.companion_sock.sendto(self.heartbeat, self.companion_addr)
+        except OSError:
+            self.counts["send_errors"] += 1
+
+    def open(self) -> None:
+        """The gate: what the other side sent so far goes to ArduPlane now, and from now on
+        as it comes."""
+        held, self.held = self.held or [], None
+        for body in held:
+            self._to_autopilot(body)
+        self.counts["held_at_gate"] += len(held)
 
     def _ack(self, frame: bytes) -> None:
         for m in self.codec.decode_datagram(frame).messages:
             if m.get_msgId() != LOCKSTEP_ACK_ID:
                 continue
             self.counts["acks"] += 1
-            if int(m.flags) & START or not self.lockstep_wanted:
+            if int(m.flags) & START:
+                self.started = True
+                continue
+            if not self.lockstep_wanted:
                 continue
             t = int(m.time_usec)
             self.in_lockstep = True
@@ -284,6 +341,7 @@ class PhysicsOptions:
     rate_hz: float = DEFAULT_RATE_HZ
     lockstep: bool = True
     ack_timeout_s: float = 5.0  # wall time a companion's ack may be overdue
+    gate_timeout_s: float = 60.0  # wall time the gate waits for every START (processes start)
     exit_with_parent: bool = False
 
 
@@ -343,6 +401,9 @@ class JsonPhysics:
         self.wall0 = time.perf_counter()
         self.wall_first_round: float | None = None
         self.wait_acks_s = 0.0
+        self.gate_open = not opts.lockstep
+        self.gate_since: float | None = None
+        self.gate_timeouts = 0
 
     # ------------------------------------------------------------------ input
     def _read_servos(self, s: _Served) -> None:
@@ -399,6 +460,27 @@ class JsonPhysics:
                     continue
                 owed = True
         return owed
+
+    def _gate(self, now: float) -> bool:
+        """True while the world must wait at the gate (module docstring)."""
+        if self.gate_open or self.t_us < GATE_US:
+            return False
+        relays = [r for s in self.served for r in s.relays.values()]
+        if self.gate_since is None:
+            self.gate_since = now
+        if not all(r.started for r in relays):
+            if now - self.gate_since <= self.opts.gate_timeout_s:
+                for r in relays:
+                    if not r.started:
+                        r.remind(now)
+                return True
+            self.gate_timeouts += 1
+            print(f"json physics: no START from every relayed link in "
+                  f"{self.opts.gate_timeout_s:g} s; opening the gate", file=sys.stderr)
+        for r in relays:
+            r.open()
+        self.gate_open = True
+        return False
 
     def _round(self, report: JsonLines) -> None:
         if self.wall_first_round is None:
@@ -467,7 +549,7 @@ class JsonPhysics:
                 self._drain_relays(s, now)
             if any(s.pending is None for s in self.served):
                 continue
-            if self._owed(now):
+            if self._gate(now) or self._owed(now):
                 if waiting_since is None:
                     waiting_since = now
                 continue
@@ -482,7 +564,8 @@ class JsonPhysics:
         out: dict = {"t_us": self.t_us, "rounds": self.rounds, "dt_us": self.dt_us,
                      "rate_hz": self.opts.rate_hz, "wall_s": wall,
                      "speed": sim_s / wall if wall > 0 else None,
-                     "waiting_for_acks_s": self.wait_acks_s, "aircraft": {}}
+                     "waiting_for_acks_s": self.wait_acks_s, "gate_timeouts": self.gate_timeouts,
+                     "aircraft": {}}
         for s in self.served:
             offs = sorted(s.boot_offsets_us)
             d = {"packets": s.packets, "replaced": s.replaced, "rejects": dict(s.rejects),
@@ -531,9 +614,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         mission = load_mission(args.mission)
-        opts = PhysicsOptions(mission, tuple(args.aircraft), args.log_dir, args.host,
-                              args.rate_hz, not args.no_lockstep, args.ack_timeout_s,
-                              args.exit_with_parent)
+        opts = PhysicsOptions(mission, tuple(args.aircraft), args.log_dir, host=args.host,
+                              rate_hz=args.rate_hz, lockstep=not args.no_lockstep,
+                              ack_timeout_s=args.ack_timeout_s,
+                              exit_with_parent=args.exit_with_parent)
         physics = JsonPhysics(opts)
     except (ValueError, OSError, RuntimeError) as exc:
         print(f"json physics: {exc}", file=sys.stderr)

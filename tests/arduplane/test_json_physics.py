@@ -250,8 +250,9 @@ def test_frames_never_raise(data: bytes) -> None:
 
 def test_relay_strips_acks_and_holds_until_acknowledged() -> None:
     """The relay passes ArduPlane's datagrams to the companion unchanged and the
-    companion's to ArduPlane without its lockstep messages; once the companion has
-    acknowledged a frame, each GLOBAL_POSITION_INT it is handed is owed an ack."""
+    companion's to ArduPlane without its lockstep messages (those before the gate opens
+    at the gate); once the companion has acknowledged a frame, each GLOBAL_POSITION_INT it
+    is handed is owed an ack."""
     companion = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     companion.bind(("127.0.0.1", 0))
     companion.settimeout(5.0)
@@ -267,8 +268,11 @@ def test_relay_strips_acks_and_holds_until_acknowledged() -> None:
         roll = set_attitude_target_roll(0.1, 1000, 1)
         start = lockstep_ack(0, 1, start=True)
         relay.from_companion(frames(roll, start, system=1, component=191))
+        assert relay.started and not relay.in_lockstep  # START is no frame
+        assert relay.held == [frames(roll, system=1, component=191)]  # until the gate
+        relay.open()
         assert autopilot.recv(65536) == frames(roll, system=1, component=191)
-        assert not relay.in_lockstep  # START is no frame
+        assert relay.held is None and relay.counts["held_at_gate"] == 1
         relay.from_companion(frames(roll, lockstep_sent(1, 2, 3, 1),
                                     lockstep_ack(1_000_000, 1), system=1, component=191))
         assert autopilot.recv(65536) == frames(roll, system=1, component=191)
