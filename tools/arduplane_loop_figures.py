@@ -23,6 +23,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import select
@@ -40,18 +41,18 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from cpf_guidance.core.atmosphere import eas2tas_isa  # noqa: E402
-from cpf_guidance.link import cpfmav  # noqa: E402
-from cpf_guidance.link.codec import (  # noqa: E402
+from cpf_guidance.wire import cpfmav  # noqa: E402
+from cpf_guidance.wire.codec import (  # noqa: E402
     LinkCodec, guided_change_altitude, guided_change_speed, set_attitude_target_roll,
     set_message_interval, set_mode,
 )
-from cpf_guidance.link.lockstep import lockstep_ack  # noqa: E402
-from cpf_guidance.link.udp import find_free_udp_ports  # noqa: E402
+from cpf_guidance.wire.lockstep import lockstep_ack  # noqa: E402
+from cpf_guidance.wire.udp import find_free_udp_ports  # noqa: E402
 from cpf_guidance.mission import load_mission  # noqa: E402
-from cpf_guidance.sitl.arduplane import (  # noqa: E402
+from cpf_guidance.session.arduplane import (  # noqa: E402
     ArduPlaneOptions, Physics, parameter_text, pick_instances, sitl_argv,
 )
-from cpf_guidance.sitl.records import read_json, read_records  # noqa: E402
+from cpf_guidance.session.records import read_json, read_records  # noqa: E402
 
 GUIDED = 15
 STEP_DEG = 30.0
@@ -125,7 +126,6 @@ def fly(binary: str, airframe: str, out: Path, settle_s: float) -> tuple[Path, i
          "--aircraft", f"{a.id}:{instance}:{me_port}"], cwd=ROOT, stdout=subprocess.PIPE,
         stderr=open(logs / "physics.stderr", "wb"), text=True)
     ready = physics.stdout.readline()
-    import json
     serial1 = int(json.loads(ready)["ready"]["serial1_ports"][str(a.id)])
     opts = ArduPlaneOptions(mission, out, Path(binary), Physics.JSBSIM)
     work = out / "arduplane"

@@ -20,7 +20,7 @@ address ArduPlane writes from. The session's pilot link (SERIAL2) is relayed the
 and the pilot acknowledges its frames as a companion does: its commands (home, modes,
 arming, the mission's mode changes) then land at simulated times that depend on nothing
 but the telemetry. The
-companion runs ``--lockstep`` (:mod:`cpf_guidance.link.lockstep`): after each guidance step
+companion runs ``--lockstep`` (:mod:`cpf_guidance.wire.lockstep`): after each guidance step
 (each new GLOBAL_POSITION_INT) it sends its commands and, last in the same datagram,
 ``CPF_LOCKSTEP_ACK(time_usec = that GLOBAL_POSITION_INT's time_boot_ms · 1000)``. The relay
 takes the acks (and ``CPF_LOCKSTEP_SENT``) out of what it passes to ArduPlane, which does not
@@ -56,7 +56,7 @@ re-sends its servos after 1 s without a reply). It prints JSON lines on stdout: 
 its), ``lost`` (a flight lost: crash, stall, envelope), progress; at the end (SIGTERM,
 SIGINT, its parent gone) it writes ``physics.json`` in its log folder, and all along the
 truth of every aircraft at every guidance frame, ``physics_truth_<id>.rec``
-(:mod:`cpf_guidance.sitl.records`).
+(:mod:`cpf_guidance.session.records`).
 
 Usage (what the session runs)::
 
@@ -69,7 +69,6 @@ Usage (what the session runs)::
 from __future__ import annotations
 
 import argparse
-import json
 import select
 import socket
 import sys
@@ -78,13 +77,13 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
-from cpf_guidance.link import cpfmav
-from cpf_guidance.link.codec import LinkCodec, frame_size
-from cpf_guidance.link.lockstep import LOCKSTEP_ACK_ID, LOCKSTEP_SENT_ID, RCVBUF_BYTES, START
+from cpf_guidance.wire import cpfmav
+from cpf_guidance.wire.codec import LinkCodec, frame_size
+from cpf_guidance.wire.lockstep import LOCKSTEP_ACK_ID, LOCKSTEP_SENT_ID, RCVBUF_BYTES, START
 from cpf_guidance.mission import Mission, load_mission
 from cpf_guidance.runtime import JsonLines, ParentWatch, StopSignals
-from cpf_guidance.sim.team import make_jsbsim_vehicle
-from cpf_guidance.sitl.records import RecordWriter, write_json
+from cpf_guidance.vehicles.jsbsim_team import make_jsbsim_vehicle
+from cpf_guidance.session.records import RecordWriter, write_json
 from cpf_guidance.vehicles.ardupilot_json import (
     ServoPacket,
     ServoReject,

@@ -1,6 +1,6 @@
 """A JSBSim aircraft flown by ArduPlane's servo outputs (ArduPilot's JSON SITL backend).
 
-:class:`ServoFlownAircraft` wraps one :class:`~cpf_guidance.sim.team.JsbsimVehicle` (the
+:class:`ServoFlownAircraft` wraps one :class:`~cpf_guidance.vehicles.jsbsim_team.JsbsimVehicle` (the
 mission's airframe, trimmed at its start state, in the mission's wind, turbulence and gusts,
 seeded from the mission as in ``cpf simulate --model jsbsim``) and has two phases:
 
@@ -22,8 +22,8 @@ equivalent airspeed ArduPlane reads).
 
 from __future__ import annotations
 
-from cpf_guidance.sim.jsbsim_aircraft import FT
-from cpf_guidance.sim.team import JsbsimVehicle
+from cpf_guidance.vehicles.jsbsim import FT
+from cpf_guidance.vehicles.jsbsim_team import JsbsimVehicle
 from cpf_guidance.vehicles.ardupilot_json import SensorReply, ServoMap, ServoPacket, Surfaces
 
 __all__ = ["ServoFlownAircraft"]

@@ -60,7 +60,7 @@ def test_binary_from_the_environment(tmp_path, capsys, monkeypatch):
 def test_jsbsim_physics_needs_the_airframes_parameter_file(tmp_path, capsys, monkeypatch):
     """--physics jsbsim flies an airframe only with the ArduPlane parameter file the project
     ships for it (aircraft/<name>/arduplane.parm: cpfuav has one, c172p none)."""
-    from cpf_guidance.sitl import arduplane as A
+    from cpf_guidance.session import arduplane as A
     assert A.airframe_parameter_file("cpfuav") is not None
     assert A.airframe_parameter_file("c172p") is None
     assert A.arduplane_problems(load_mission(DEFAULT), A.Physics.JSBSIM) == []

@@ -17,11 +17,12 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 from hypothesis import given, strategies as st
 
-from cpf_guidance.link import cpfmav
-from cpf_guidance.link.codec import LinkCodec, set_attitude_target_roll
-from cpf_guidance.link.lockstep import lockstep_ack, lockstep_sent
+from cpf_guidance.wire import cpfmav
+from cpf_guidance.wire.codec import LinkCodec, set_attitude_target_roll
+from cpf_guidance.wire.lockstep import lockstep_ack, lockstep_sent
 from cpf_guidance.mission import load_mission
 from cpf_guidance.session.json_physics import (
     CompanionRelay,
@@ -30,8 +31,8 @@ from cpf_guidance.session.json_physics import (
     json_mission,
     split_frames,
 )
-from cpf_guidance.sim.team import make_jsbsim_vehicle
-from cpf_guidance.sitl.records import read_json
+from cpf_guidance.vehicles.jsbsim_team import make_jsbsim_vehicle
+from cpf_guidance.session.records import read_json
 from cpf_guidance.vehicles.ardupilot_json import (
     SERVO_MAGIC_16,
     SERVO_MAGIC_32,
@@ -314,7 +315,6 @@ def test_physics_process_answers_servo_packets_and_survives_garbage(tmp_path) ->
     logs = tmp_path / "logs"
     logs.mkdir()
     mpath = tmp_path / "one.yaml"
-    import yaml
     m = yaml.safe_load(DEFAULT.read_text())
     m["aircraft"] = m["aircraft"][:1]
     m["coordination"]["topology"]["edges"] = []
