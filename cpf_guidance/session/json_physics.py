@@ -232,7 +232,9 @@ class CompanionRelay:
             self.heartbeat = hb
             self.armed = bool(autopilot_armed(hb))
         times = gpi_times_ms(data)
-        if times and self.in_lockstep:
+        # (a GLOBAL_POSITION_INT already acknowledged, sent again with the same time_boot,
+        # is owed nothing: ArduPlane sends two in one loop when two of its streams fall due)
+        if times and self.in_lockstep and max(times) * 1000 > (self.acked_us or -1):
             if self.owed_us is None:
                 self.owed_since = now
             self.owed_us = max(times) * 1000
@@ -452,10 +454,11 @@ class JsonPhysics:
                 if r.owed_us is None:
                     continue
                 if now - r.owed_since > self.opts.ack_timeout_s:
-                    r.give_up()
                     print(f"json physics: aircraft {s.spec.aircraft_id}: no lockstep ack for "
-                          f"{self.opts.ack_timeout_s:g} s; not waiting for its {name} any more",
-                          file=sys.stderr)
+                          f"{self.opts.ack_timeout_s:g} s (frame {r.owed_us} µs owed, last ack "
+                          f"{r.acked_us} µs, physics time {self.t_us} µs); not waiting for its "
+                          f"{name} any more", file=sys.stderr)
+                    r.give_up()
                     continue
                 owed = True
         return owed

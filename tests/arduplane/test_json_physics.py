@@ -284,6 +284,8 @@ def test_relay_strips_acks_and_holds_until_acknowledged() -> None:
         assert relay.owed_us == 1_050_000  # an older frame's ack
         relay.from_companion(frames(lockstep_ack(1_050_000, 1), system=1, component=191))
         assert relay.owed_us is None
+        relay.from_autopilot(frames(gpi(1050)), autopilot.getsockname(), 1.5)
+        assert relay.owed_us is None  # the same frame again: acknowledged already
         assert relay.counts["acks"] == 4
         relay.from_autopilot(frames(gpi(1100)), autopilot.getsockname(), 2.0)
         relay.give_up()
