@@ -52,7 +52,7 @@ from cpf_guidance.mission import load_mission  # noqa: E402
 from cpf_guidance.session.arduplane import (  # noqa: E402
     ArduPlaneOptions, Physics, parameter_text, pick_instances, sitl_argv,
 )
-from cpf_guidance.session.records import read_json, read_records  # noqa: E402
+from cpf_guidance.records import read_json, read_records  # noqa: E402
 
 GUIDED = 15
 STEP_DEG = 30.0

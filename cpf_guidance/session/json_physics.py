@@ -56,7 +56,7 @@ re-sends its servos after 1 s without a reply). It prints JSON lines on stdout: 
 its), ``lost`` (a flight lost: crash, stall, envelope), progress; at the end (SIGTERM,
 SIGINT, its parent gone) it writes ``physics.json`` in its log folder, and all along the
 truth of every aircraft at every guidance frame, ``physics_truth_<id>.rec``
-(:mod:`cpf_guidance.session.records`).
+(:mod:`cpf_guidance.records`).
 
 Usage (what the session runs)::
 
@@ -83,7 +83,7 @@ from cpf_guidance.wire.lockstep import LOCKSTEP_ACK_ID, LOCKSTEP_SENT_ID, RCVBUF
 from cpf_guidance.mission import Mission, load_mission
 from cpf_guidance.runtime import JsonLines, ParentWatch, StopSignals
 from cpf_guidance.vehicles.jsbsim_team import make_jsbsim_vehicle
-from cpf_guidance.session.records import RecordWriter, write_json
+from cpf_guidance.records import RecordWriter, write_json
 from cpf_guidance.vehicles.ardupilot_json import (
     ServoPacket,
     ServoReject,

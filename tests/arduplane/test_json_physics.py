@@ -32,7 +32,7 @@ from cpf_guidance.session.json_physics import (
     split_frames,
 )
 from cpf_guidance.vehicles.jsbsim_team import make_jsbsim_vehicle
-from cpf_guidance.session.records import read_json
+from cpf_guidance.records import read_json
 from cpf_guidance.vehicles.ardupilot_json import (
     SERVO_MAGIC_16,
     SERVO_MAGIC_32,
