@@ -61,8 +61,11 @@ from cpf_guidance.core.atmosphere import eas2tas_isa
 from cpf_guidance.mission.faults import FaultTimeline
 from cpf_guidance.core.geodesy import tangent_plane
 from cpf_guidance.wire.arduplane import PlaneMode
+from cpf_guidance.wire.codec import LinkCodec
+from cpf_guidance.wire.lockstep import lockstep_ack
 from cpf_guidance.wire.udp import find_free_udp_ports
-from cpf_guidance.mission import FaultKind, Mission, airframe_limits
+from cpf_guidance.mission import FaultKind, Mission, airframe_limits, airframe_spec
+from cpf_guidance.resources import aircraft_root
 from cpf_guidance.results import RunOutcome
 from cpf_guidance.session.runfolder import TeamLog, summarize, write_run_folder
 from cpf_guidance import records as R
@@ -89,8 +92,10 @@ __all__ = [
 ]
 
 ARM_RETRY_S = 2.0  # the pilot asks again this often while arming is refused
+AIRBORNE_RETRY_S = 0.25  # the same, JSBSim physics: s of ArduPlane's time_boot
 GUIDED_BELOW_M = 8.0  # GUIDED once the aircraft is this close below its take-off altitude
 PILOT_SYSTEM_ID, PILOT_COMPONENT_ID = 255, 190  # a ground station's ids
+JSON_SPEEDUP = 1000  # ArduPlane's pacing against the wall clock: never (the physics paces)
 AUTOPILOT_COMPONENT_ID = 1
 #: the pilot link's telemetry, message id → rate (Hz)
 PILOT_STREAMS_HZ = {33: 20.0,  # GLOBAL_POSITION_INT
@@ -105,7 +110,7 @@ class Physics(enum.Enum):
     """Who flies the aircraft's physics under ArduPlane."""
 
     BUILTIN = "builtin"  # ArduPlane's own plane model, real time
-    JSBSIM = "jsbsim"  # ArduPilot's JSON backend served by the project's JSBSim (not yet)
+    JSBSIM = "jsbsim"  # ArduPilot's JSON backend served by the project's JSBSim, lockstep
 
 
 class PilotPhase(enum.Enum):
@@ -121,7 +126,7 @@ class ArduPlaneOptions:
     mission: Mission
     out: Path
     binary: Path
-    physics: Physics = Physics.BUILTIN
+    physics: Physics = Physics.JSBSIM
     defaults: Path | None = None  # a parameter file of the user's, read before the project's
     plots: bool = True
     progress: bool = False
@@ -152,8 +157,15 @@ def arduplane_problems(mission: Mission, physics: Physics) -> list[str]:
     """What of the mission (or the physics asked for) this session cannot fly, one line each."""
     out = []
     if physics is Physics.JSBSIM:
-        out.append("--physics jsbsim (ArduPilot's JSON backend served by the project's JSBSim) "
-                   "is not there yet: use --physics builtin (ArduPlane's own plane model)")
+        for a in mission.aircraft:
+            spec = airframe_spec(mission, a.id)
+            if not spec.has_jsbsim:
+                out.append(f"{mission.aircraft_field(a.id, 'airframe')}: airframe "
+                           f"'{spec.name}' has no JSBSim model (--physics jsbsim)")
+            elif airframe_parameter_file(spec.name) is None:
+                out.append(f"{mission.aircraft_field(a.id, 'airframe')}: airframe "
+                           f"'{spec.name}' ships no ArduPlane parameter file "
+                           f"(aircraft/{spec.name}/arduplane.parm; --physics jsbsim)")
     for f in mission.faults:
         if f.kind is not FaultKind.LEAVE_GUIDED:
             out.append(f"faults: {f.kind} is not flown with --autopilot arduplane "
@@ -164,17 +176,29 @@ def arduplane_problems(mission: Mission, physics: Physics) -> list[str]:
 
 
 # --------------------------------------------------------------------------- set-up
-def home_of(mission: Mission, aid: int) -> tuple[float, float, float, float]:
+def airframe_parameter_file(airframe: str) -> Path | None:
+    """The ArduPlane parameter file the project ships for ``airframe`` (``--physics
+    jsbsim``), None when it ships none."""
+    p = aircraft_root() / airframe / "arduplane.parm"
+    return p if p.is_file() else None
+
+
+def home_of(mission: Mission, aid: int,
+            physics: Physics = Physics.BUILTIN) -> tuple[float, float, float, float]:
     """ArduPlane's ``--home`` of aircraft ``aid``: (lat deg, lon deg, alt m AMSL, heading
-    deg): its start position on the ground (the origin's altitude), along its start heading."""
+    deg). Builtin physics: its start position on the ground (the origin's altitude), along
+    its start heading. JSBSim physics: the mission origin (the physics reports positions
+    from it), heading 0."""
     a = mission.aircraft_by_id(aid)
     o = mission.origin
+    if physics is Physics.JSBSIM:
+        return o.lat_deg, o.lon_deg, o.alt_m, 0.0
     lat, lon, alt = tangent_plane(o.lat_deg, o.lon_deg, o.alt_m).local_to_geodetic(
         a.start.north_m, a.start.east_m, 0.0)
     return lat, lon, alt, a.start.heading_deg % 360.0
 
 
-def parameter_text(mission: Mission, aid: int) -> str:
+def parameter_text(mission: Mission, aid: int, physics: Physics = Physics.BUILTIN) -> str:
     """The project's ArduPlane parameters for aircraft ``aid`` (one ``NAME VALUE`` a line)."""
     a = mission.aircraft_by_id(aid)
     lim = airframe_limits(mission, aid)
@@ -196,6 +220,11 @@ def parameter_text(mission: Mission, aid: int) -> str:
         for ax in "XYZ":
             rows.append((f"INS_ACC{imu}OFFS_{ax}", 0.001, "accelerometer calibrated"))
             rows.append((f"INS_ACC{imu}SCAL_{ax}", 1.001, "accelerometer calibrated"))
+    if physics is Physics.JSBSIM:
+        # GUIDED altitudes are above home: home is put at the origin by the pilot and
+        # must stay there (ArduPlane would move it to where GPS first fixes: in flight)
+        rows.append(("HOME_RESET_ALT", -1, "home stays where the pilot sets it"))
+        rows.remove(next(r for r in rows if r[0] == "TKOFF_ALT"))
     head = f"# cpf-guidance: ArduPlane parameters of aircraft {aid} ({mission.name})\n"
     return head + "".join(f"{n} {v:g}\t# {why}\n" if isinstance(v, float) else
                           f"{n} {v}\t# {why}\n" for n, v, why in rows)
@@ -224,10 +253,20 @@ def pick_instances(count: int, limit: int = 60) -> list[int]:
 
 def sitl_argv(opts: ArduPlaneOptions, aid: int, instance: int, parm: Path,
               companion_port: int, pilot_port: int) -> list[str]:
-    lat, lon, alt, hdg = home_of(opts.mission, aid)
+    """ArduPlane's command line. JSBSim physics: ``--model JSON:HOST`` (servos to UDP
+    9002 + 10·instance), as fast as the physics answers (``--speedup``), the airframe's
+    parameter file between the user's and the mission's; SERIAL1 to the physics' relay of
+    the companion's link (``companion_port`` is then the relay's port)."""
+    lat, lon, alt, hdg = home_of(opts.mission, aid, opts.physics)
     defaults = [str(Path(opts.defaults).resolve())] if opts.defaults else []
+    model = ["--model", "plane"]
+    if opts.physics is Physics.JSBSIM:
+        airframe = airframe_parameter_file(airframe_spec(opts.mission, aid).name)
+        assert airframe is not None  # arduplane_problems said so
+        defaults.append(str(airframe.resolve()))
+        model = ["--model", f"JSON:{opts.host}", "--speedup", str(JSON_SPEEDUP)]
     defaults.append(str(parm.resolve()))
-    return [str(Path(opts.binary).resolve()), "--model", "plane", "-w", "-I", str(instance),
+    return [str(Path(opts.binary).resolve()), *model, "-w", "-I", str(instance),
             "--sysid", str(aid), "--home", f"{lat:.8f},{lon:.8f},{alt:.2f},{hdg:.1f}",
             "--defaults", ",".join(defaults), "--serial0", "tcp:0",
             "--serial1", f"udpclient:{opts.host}:{companion_port}",
@@ -256,7 +295,11 @@ class Pilot:
     """The session's pilot of one ArduPlane, on its own MAVLink link (UDP, pymavlink)."""
 
     def __init__(self, aid: int, port: int, host: str, tlog: Path, takeoff_alt_m: float,
-                 origin_alt_m: float) -> None:
+                 origin_alt_m: float, airborne_home: tuple[float, float, float] | None = None
+                 ) -> None:
+        """``airborne_home``: the aircraft starts in flight (JSBSim physics) and home goes
+        to this (lat deg, lon deg, alt m AMSL); its clock is then ArduPlane's time_boot
+        (every ArduPlane runs on the physics clock), not GPS time."""
         from pymavlink import mavutil
 
         self.aid = aid
@@ -281,10 +324,25 @@ class Pilot:
         self._offsets: list[float] = []
         self.last_boot_ms = 0
         self.alt_amsl_m = math.nan
-        self.unix_us = 0  # the latest SYSTEM_TIME
+        self.unix_us = 0  # the latest SYSTEM_TIME (airborne: the latest time_boot)
+        self.airborne_home = airborne_home
+        self.retry_s = ARM_RETRY_S if airborne_home is None else AIRBORNE_RETRY_S
+        self._guided_asked = False
+        self._acked_ms = 0
+        self._codec = LinkCodec(PILOT_SYSTEM_ID, PILOT_COMPONENT_ID)
 
     def fileno(self) -> int:
         return self.conn.port.fileno()
+
+    def ack(self) -> None:
+        """Airborne (JSBSim physics, the pilot's link relayed by the physics in lockstep):
+        done with the newest GLOBAL_POSITION_INT read, after every command it led to; the
+        physics waits for this, so the pilot's commands land at simulated times that depend
+        on the telemetry only."""
+        if self.airborne_home is None or self.last_boot_ms <= self._acked_ms:
+            return
+        self._acked_ms = self.last_boot_ms
+        self.conn.write(self._codec.encode(lockstep_ack(1000 * self.last_boot_ms, self.aid)))
 
     def _command(self, command: int, *params: float) -> None:
         p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
@@ -302,8 +360,11 @@ class Pilot:
         self.phase_since = time.monotonic()
         self._next_try = 0.0
 
-    def read(self) -> None:
-        """Take every message waiting on the link (non-blocking)."""
+    def read(self) -> bool:
+        """Take every message waiting on the link (non-blocking); airborne, only up to and
+        including the next GLOBAL_POSITION_INT (then True): the pilot decides on each frame
+        with what ArduPlane sent up to it, as the physics holds the world until the frame is
+        acknowledged (:meth:`ack`)."""
         while (m := self.conn.recv_msg()) is not None:
             if m.get_srcSystem() != self.aid or m.get_srcComponent() != AUTOPILOT_COMPONENT_ID:
                 continue  # (the companion's heartbeat is routed to this link too)
@@ -313,9 +374,13 @@ class Pilot:
                 self.armed = bool(m.base_mode & 128)
             elif t == "GLOBAL_POSITION_INT":
                 self.last_boot_ms = int(m.time_boot_ms)
+                if self.airborne_home is not None:
+                    self.unix_us = 1000 * self.last_boot_ms
                 self.alt_amsl_m = m.alt / 1000.0
                 self._gpi.append((m.time_boot_ms, m.lat * 1e-7, m.lon * 1e-7, m.alt / 1000.0,
                                   m.vx / 100.0, m.vy / 100.0, m.vz / 100.0))
+                if self.airborne_home is not None:
+                    return True
             elif t == "ATTITUDE":
                 self._roll.append((m.time_boot_ms, m.roll))
             elif t == "VFR_HUD":  # equivalent airspeed: to true airspeed (ISA), as the truth
@@ -323,7 +388,9 @@ class Pilot:
                                     if math.isfinite(self.alt_amsl_m) else math.nan)
                 self._air.append((self.last_boot_ms, tas))
             elif t == "SYSTEM_TIME":
-                if m.time_unix_usec > 0:
+                if self.airborne_home is not None:  # the physics clock: time_boot
+                    self._offsets.append(0.0)
+                elif m.time_unix_usec > 0:
                     self.unix_us = int(m.time_unix_usec)
                     self._offsets.append(float(m.time_unix_usec) - 1000.0 * m.time_boot_ms)
             elif t == "STATUSTEXT":
@@ -334,20 +401,34 @@ class Pilot:
             elif t == "COMMAND_ACK":
                 key = f"{m.command}:{m.result}"
                 self.acks[key] = self.acks.get(key, 0) + 1
+        return False
 
     def step(self, now: float) -> None:
-        """Send what the phase needs now."""
-        if self.phase is PilotPhase.TAKING_OFF and self.mode == PlaneMode.GUIDED \
-                and self.unix_us:
+        """Send what the phase needs now (``now``: wall time, s; airborne, ArduPlane's
+        time_boot is the pilot's clock instead)."""
+        airborne = self.airborne_home is not None
+        if airborne:
+            now = self.last_boot_ms / 1000.0
+        if self.mode == PlaneMode.GUIDED and self.unix_us and (
+                self.phase is PilotPhase.TAKING_OFF or
+                (airborne and self.phase is PilotPhase.ARMING and self.armed)):
             self.guided_unix_us = self.unix_us
             self._enter(PilotPhase.GUIDED)
             return
+        if airborne and self.phase is PilotPhase.ARMING and self.armed \
+                and self.mode == PlaneMode.FBWA and not self._guided_asked:
+            self._guided_asked = True  # at once: FBWA holds the throttle at the pilot's
+            self.set_mode(PlaneMode.GUIDED)
         if now < self._next_try:
             return
         if self.phase is PilotPhase.BOOTING:
             if self.mode is not None:
                 self._ask_streams()
+                if airborne:  # the physics' gate waits for this (json_physics, "The gate")
+                    self.conn.write(self._codec.encode(lockstep_ack(0, self.aid, start=True)))
                 self._enter(PilotPhase.ARMING)
+        elif self.phase is PilotPhase.ARMING and airborne:
+            self._arm_airborne(now)
         elif self.phase is PilotPhase.ARMING:
             if self.armed:
                 self.set_mode(PlaneMode.TAKEOFF)
@@ -362,6 +443,24 @@ class Pilot:
                 self.set_mode(PlaneMode.GUIDED)
             elif self.mode != PlaneMode.TAKEOFF:
                 self.set_mode(PlaneMode.TAKEOFF)
+
+    def _arm_airborne(self, now: float) -> None:
+        """In flight from the start (JSBSim physics): home to the origin, FBWA, arm
+        (retried while ArduPlane refuses, until its EKF uses GPS), then GUIDED. Once
+        ArduPlane is armed the physics hands it the aircraft. Armed in GUIDED, ArduPlane
+        would hold its throttle at zero until it had lost 10 m (its take-off throttle
+        suppression; measured: a 35 m dive); FBWA lets the pilot's throttle through,
+        which clears that."""
+        assert self.airborne_home is not None
+        self._next_try = now + self.retry_s
+        lat, lon, alt = self.airborne_home
+        self._command(179, 0.0, 0.0, 0.0, 0.0, lat, lon, alt)  # MAV_CMD_DO_SET_HOME
+        if self.armed:
+            self.set_mode(PlaneMode.GUIDED)
+        elif self.mode != PlaneMode.FBWA:
+            self.set_mode(PlaneMode.FBWA)
+        else:
+            self._command(400, 1.0)  # MAV_CMD_COMPONENT_ARM_DISARM
 
     def failure(self, now: float, opts: ArduPlaneOptions) -> str | None:
         """Why this aircraft did not get to GUIDED in time, or None."""
@@ -434,27 +533,41 @@ def run_arduplane_session(opts: ArduPlaneOptions) -> dict[str, Any]:
             pilot_ports = find_free_udp_ports(len(ids), opts.host)
             instances = pick_instances(len(ids))
             py = [sys.executable, "-m", "cpf_guidance"]
+            jsbsim = opts.physics is Physics.JSBSIM
+            o = mission.origin
+            home = (o.lat_deg, o.lon_deg, o.alt_m) if jsbsim else None
             companion_argv = {}
             for a, port in zip(mission.aircraft, pilot_ports, strict=True):
                 pilots[a.id] = Pilot(a.id, port, opts.host, tlogs / f"pilot_{a.id}.tlog",
-                                     a.altitude_m, mission.origin.alt_m)
+                                     a.altitude_m, mission.origin.alt_m, home)
                 companion_argv[a.id] = [
                     *py, "companion", "--mission", str(session_mission), "--aircraft", str(a.id),
                     "--autopilot", f"udpin://{opts.host}:{a.link.autopilot_port}",
-                    "--clock", "unix", "--log-dir", str(logs), "--tlog-dir", str(tlogs),
+                    *(["--clock", "autopilot", "--lockstep"] if jsbsim else ["--clock", "unix"]),
+                    "--log-dir", str(logs), "--tlog-dir", str(tlogs),
                     "--report-json", "--exit-with-parent"]
-            for a, n, port in zip(mission.aircraft, instances, pilot_ports, strict=True):
+            serial1 = {a.id: a.link.autopilot_port for a in mission.aircraft}
+            serial2 = dict(zip(ids, pilot_ports, strict=True))
+            if jsbsim:
+                physics = start_physics(opts, mission, session_mission, instances, serial2,
+                                        logs)
+                children.append(physics)
+                serial1, serial2 = _wait_physics_ready(physics, opts)
+            for a, n in zip(mission.aircraft, instances, strict=True):
                 work = out / f"arduplane_{a.id}"
                 work.mkdir(exist_ok=True)
                 parm = work / "cpf.parm"
-                parm.write_text(parameter_text(mission, a.id))
-                argv = sitl_argv(opts, a.id, n, parm, a.link.autopilot_port, port)
-                _start_after_whole_second()
+                parm.write_text(parameter_text(mission, a.id, opts.physics))
+                argv = sitl_argv(opts, a.id, n, parm, serial1[a.id], serial2[a.id])
+                if not jsbsim:
+                    _start_after_whole_second()
                 children.append(_ArduPlaneChild(f"arduplane_{a.id}", argv, logs, work))
             outcome, reason, t0_unix_us, end_unix_us = _fly(opts, mission, children, pilots,
                                                             companion_argv, logs, wall0)
         except (KeyboardInterrupt, _Interrupted):
             outcome, reason = RunOutcome.INTERRUPTED, "interrupted (Ctrl-C or SIGTERM)"
+        except _PhysicsFailed as exc:
+            outcome, reason = RunOutcome.CHILD_DIED, str(exc)
         finally:
             previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
             try:
@@ -462,7 +575,8 @@ def run_arduplane_session(opts: ArduPlaneOptions) -> dict[str, Any]:
             finally:
                 signal.signal(signal.SIGINT, previous)
                 for p in pilots.values():
-                    p.read()
+                    while p.read():  # (airborne: frame by frame)
+                        pass
                     p.close()
     finally:
         signal.signal(signal.SIGTERM, old_term)
@@ -471,6 +585,43 @@ def run_arduplane_session(opts: ArduPlaneOptions) -> dict[str, Any]:
     wall_s = time.perf_counter() - wall0
     return _write_results(out, mission, opts, pilots, outcome, reason, wall_s, codes,
                           t0_unix_us, end_unix_us)
+
+
+def start_physics(opts: ArduPlaneOptions, mission: Mission, session_mission: Path,
+                  instances: list[int], pilot_ports: dict[int, int], logs: Path) -> _Child:
+    """The physics process (:mod:`cpf_guidance.session.json_physics`) serving every
+    ArduPlane, relaying every companion's link and the pilot's in lockstep."""
+    argv = [sys.executable, "-m", "cpf_guidance.session.json_physics", str(session_mission),
+            "--log-dir", str(logs), "--host", opts.host, "--exit-with-parent"]
+    for a, n in zip(mission.aircraft, instances, strict=True):
+        argv += ["--aircraft", f"{a.id}:{n}:{a.link.autopilot_port}:{pilot_ports[a.id]}"]
+    return _Child("physics", argv, logs)
+
+
+def _wait_physics_ready(physics: _Child, opts: ArduPlaneOptions
+                        ) -> tuple[dict[int, int], dict[int, int]]:
+    """Aircraft id → the physics' relay port for its ArduPlane's SERIAL1 (the companion's
+    link), and for its SERIAL2 (the pilot's), once the physics is up."""
+    deadline = time.monotonic() + opts.boot_timeout_s
+    while "ready" not in physics.last:
+        if not physics.running:
+            physics.read()
+            if "ready" in physics.last:
+                break
+            raise _PhysicsFailed(f"the physics process exited with code "
+                                 f"{physics.proc.returncode}: {physics.stderr_tail()}")
+        if time.monotonic() > deadline:
+            raise _PhysicsFailed(f"the physics process was not ready in "
+                                 f"{opts.boot_timeout_s:g} s")
+        select.select([physics], [], [], 0.25)
+        physics.read()
+    ready = physics.last["ready"]
+    return ({int(k): int(v) for k, v in ready["serial1_ports"].items()},
+            {int(k): int(v) for k, v in ready["serial2_ports"].items()})
+
+
+class _PhysicsFailed(RuntimeError):
+    """The physics process did not start."""
 
 
 def _fly(opts: ArduPlaneOptions, mission: Mission, children: list[_Child],
@@ -485,37 +636,47 @@ def _fly(opts: ArduPlaneOptions, mission: Mission, children: list[_Child],
     0.1 s of its start, which a companion already listening counts as junk)."""
     duration_us = int(round(mission.session.duration_s * 1e6))
     timeline = FaultTimeline(mission)
-    changes = sorted(timeline.mode_changes.items())
+    # each aircraft's mode changes, applied when its own clock reaches them
+    changes = {aid: sorted((t, ch.mode) for t, chs in timeline.mode_changes.items()
+                           for ch in chs if ch.aircraft == aid) for aid in pilots}
     t0: int | None = None
     last_line = 0.0
     while True:
         watch = [*pilots.values(), *[c for c in children if c.proc.stdout is not None]]
         ready, _, _ = select.select(watch, [], [], 0.1)
         for r in ready:
-            r.read()
+            if not isinstance(r, Pilot):
+                r.read()
         now = time.monotonic()
         for c in children:
             if not c.running:
                 c.read()
                 return RunOutcome.CHILD_DIED, (f"{c.name} exited with code "
                                                f"{c.proc.returncode}: {c.stderr_tail()}"), t0, None
+            lost = c.last.get("lost") if c.name == "physics" else None
+            if lost:
+                return (RunOutcome(lost["outcome"]),
+                        f"aircraft {lost['aircraft']}: {lost['detail']}", t0, None)
         for aid, p in pilots.items():
             if aid in companion_argv and p.mode is not None:
                 children.append(_Child(f"companion_{aid}", companion_argv.pop(aid), logs))
-            p.step(now)
+            while True:  # airborne: frame by frame (each GLOBAL_POSITION_INT), see Pilot.read
+                framed = p.read()
+                p.step(now)
+                if t0 is None and all(q.guided_unix_us is not None for q in pilots.values()):
+                    t0 = max(q.guided_unix_us for q in pilots.values())
+                mine = changes[aid]
+                while t0 is not None and mine and mine[0][0] <= p.unix_us - t0:
+                    p.set_mode(PlaneMode[mine.pop(0)[1]])
+                p.ack()  # (JSBSim physics) after every command of the frame
+                if not framed:
+                    break
             why = p.failure(now, opts)
             if why:
                 return RunOutcome.TIMEOUT, why, t0, None
-        if t0 is None and all(p.guided_unix_us is not None for p in pilots.values()):
-            t0 = max(p.guided_unix_us for p in pilots.values())
         team_unix = min(p.unix_us for p in pilots.values())
-        if t0 is not None:
-            t_us = team_unix - t0
-            while changes and changes[0][0] <= t_us:
-                for ch in changes.pop(0)[1]:
-                    pilots[ch.aircraft].set_mode(PlaneMode[ch.mode])
-            if t_us >= duration_us:
-                return RunOutcome.COMPLETED, "", t0, t0 + duration_us
+        if t0 is not None and team_unix - t0 >= duration_us:
+            return RunOutcome.COMPLETED, "", t0, t0 + duration_us
         wall = time.perf_counter() - wall0
         if opts.timeout_s is not None and wall > opts.timeout_s:
             return RunOutcome.TIMEOUT, f"session wall-time limit of {opts.timeout_s:g} s", t0, None
@@ -608,6 +769,50 @@ def build_team_log(mission: Mission, logs: Path, tracks: dict[int, Track], t0_un
     return log, missing
 
 
+def physics_tracks(mission: Mission, logs: Path) -> dict[int, Track]:
+    """The JSBSim physics' truth of each aircraft (``physics_truth_<id>.rec``, one row a
+    guidance frame of physics time) as the pilot's :class:`Track` of it would read: on
+    ArduPlane's time_boot (physics time plus the physics' measured time_boot offset of that
+    aircraft), geodetic by the project's geodesy, true airspeed."""
+    res = R.read_json(logs / "physics.json") or {}
+    o = mission.origin
+    plane = tangent_plane(o.lat_deg, o.lon_deg, o.alt_m)
+    out = {}
+    for a in mission.aircraft:
+        try:
+            head, rows = R.read_records(logs / f"physics_truth_{a.id}.rec")
+        except (OSError, ValueError):
+            continue
+        off = ((res.get("aircraft", {}).get(str(a.id)) or {}).get("boot_offset_us")
+               or {}).get("median")
+        if off is None or not len(rows):
+            continue
+        c = {k: i for i, k in enumerate(head["columns"])}
+        boot_ms = (rows[:, c["t_us"]] + off) / 1000.0
+        geo = np.array([plane.local_to_geodetic(n, e, h) for n, e, h in
+                        rows[:, [c["north_m"], c["east_m"], c["alt_m"]]]])
+        gs, crs = rows[:, c["groundspeed_mps"]], rows[:, c["course_rad"]]
+        gpi = np.column_stack([boot_ms, geo, gs * np.cos(crs), gs * np.sin(crs),
+                               rows[:, c["vd_mps"]]])
+        out[a.id] = Track(gpi, np.column_stack([boot_ms, rows[:, c["roll_rad"]]]),
+                          np.column_stack([boot_ms, rows[:, c["airspeed_mps"]]]), 0.0)
+    return out
+
+
+def _truth_figures(mission: Mission, logs: Path, t0_us: int | None, end_us: int | None,
+                   outcome: RunOutcome, wall_s: float) -> dict[str, Any] | None:
+    """The summary's formation and aircraft figures from the physics truth (JSBSim
+    physics), on the same frames as those from the autopilot's GPS."""
+    if t0_us is None or end_us is None or end_us <= t0_us:
+        return None
+    tracks = physics_tracks(mission, logs)
+    if not tracks:
+        return None
+    log, _ = build_team_log(mission, logs, tracks, t0_us, end_us)
+    s = summarize(log, model="jsbsim-truth", transport="udp", wall_s=wall_s, outcome=outcome)
+    return {"converged": s["converged"], "formation": s["formation"], "aircraft": s["aircraft"]}
+
+
 def _write_results(out: Path, mission: Mission, opts: ArduPlaneOptions,
                    pilots: dict[int, Pilot], outcome: RunOutcome, reason: str, wall_s: float,
                    codes: dict[str, int], t0_unix_us: int | None,
@@ -627,8 +832,12 @@ def _write_results(out: Path, mission: Mission, opts: ArduPlaneOptions,
         "autopilot": "arduplane",
         "physics": opts.physics.value,
         "binary": str(opts.binary),
-        "lockstep": False,
+        "lockstep": opts.physics is Physics.JSBSIM,
+        "clock": "time_boot" if opts.physics is Physics.JSBSIM else "gps_unix",
         "t0_unix_us": t0_unix_us,
+        "json_physics": R.read_json(logs / "physics.json"),
+        "physics_truth": _truth_figures(mission, logs, t0_unix_us, end_unix_us, outcome, wall_s)
+        if opts.physics is Physics.JSBSIM else None,
         "unix_offsets_us": {str(aid): tr.unix_offset_us for aid, tr in tracks.items()},
         "exit_codes": codes,
         "ports": {str(a.id): {"autopilot": a.link.autopilot_port,

@@ -42,7 +42,7 @@ def _received(out, aid: int, t0_unix_us: int) -> dict[int, np.ndarray]:
 def test_fifteen_minutes_with_coordination_still_flowing(tmp_path):
     out = tmp_path / "run"
     path = mission_file(tmp_path, aircraft=3, duration_s=FLIGHT_S)
-    res = run_cpf_sitl(path, out, timeout_s=2100.0)
+    res = run_cpf_sitl(path, out, "--physics", "builtin", timeout_s=2100.0)
     assert res.returncode == 0, res.stderr[-2000:]
     check_long_flight(out, load_mission(path), FLIGHT_S)
 
