@@ -32,6 +32,7 @@ from cpf_guidance import argtypes as T
 from cpf_guidance.errors import InputError
 from cpf_guidance.mission import ConfigError, default_mission_path, load_mission
 from cpf_guidance.outdir import check_writable_folder, prepare_run_folder
+from cpf_guidance.runtime import log_to_stderr
 
 __all__ = ["main", "build_parser"]
 
@@ -233,7 +234,7 @@ def _folder(path: str | None, option: str) -> Path | None:
 
 def cmd_vehicle(args: argparse.Namespace) -> int:
     from cpf_guidance.standin.process import VehicleOptions, run_vehicle
-    _log_to_stderr("cpf_guidance.standin.process", "cpf vehicle: ")
+    log_to_stderr("cpf_guidance.standin.process", "cpf vehicle: ")
     mission = load_mission(args.mission, list(args.set or []))
     model = args.model or mission.model.default
     check_model(mission, model)
@@ -248,21 +249,10 @@ def cmd_vehicle(args: argparse.Namespace) -> int:
     return run_vehicle(opts)
 
 
-def _log_to_stderr(logger_name: str, prefix: str) -> None:
-    """INFO and above of one logger, one line each on stderr after ``prefix``."""
-    import logging
-    logger = logging.getLogger(logger_name)
-    if not logger.handlers:
-        handler = logging.StreamHandler(sys.stderr)
-        handler.setFormatter(logging.Formatter(prefix + "%(message)s"))
-        logger.addHandler(handler)
-        logger.setLevel(logging.INFO)
-
-
 def cmd_companion(args: argparse.Namespace) -> int:
     from cpf_guidance.companion.process import CompanionOptions, run_companion
     from cpf_guidance.companion.clock import ClockMode
-    _log_to_stderr("cpf_guidance.companion.process", "cpf companion: ")
+    log_to_stderr("cpf_guidance.companion.process", "cpf companion: ")
     mission = load_mission(args.mission, list(args.set or []))
     if args.aircraft not in mission.ids:
         raise InputError(f"--aircraft {args.aircraft}: no aircraft with that id in "

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import ctypes
 import json
+import logging
 import os
 import signal
 import subprocess
@@ -24,7 +25,7 @@ import time
 from collections.abc import Sequence
 from typing import IO, Any
 
-__all__ = ["JsonLines", "ParentWatch", "StopSignals", "alive", "spawn", "stop"]
+__all__ = ["JsonLines", "ParentWatch", "StopSignals", "alive", "log_to_stderr", "spawn", "stop"]
 
 _PR_SET_PDEATHSIG = 1
 
@@ -175,3 +176,14 @@ class JsonLines:
         if t >= self._next:
             self._next = t + self.every_s
             self.now(**fields)
+
+
+def log_to_stderr(logger_name: str, prefix: str) -> None:
+    """INFO and above of one logger (and its children), one line each on stderr after
+    ``prefix``: how the long-running processes report what they decide."""
+    logger = logging.getLogger(logger_name)
+    if not logger.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter(prefix + "%(message)s"))
+        logger.addHandler(handler)
+        logger.setLevel(logging.INFO)

@@ -69,9 +69,9 @@ Usage (what the session runs)::
 from __future__ import annotations
 
 import argparse
+import logging
 import select
 import socket
-import sys
 import time
 from collections import Counter
 from dataclasses import dataclass
@@ -81,7 +81,7 @@ from cpf_guidance.wire import cpfmav
 from cpf_guidance.wire.codec import LinkCodec, frame_size
 from cpf_guidance.wire.lockstep import LOCKSTEP_ACK_ID, LOCKSTEP_SENT_ID, RCVBUF_BYTES, START
 from cpf_guidance.mission import Mission, load_mission
-from cpf_guidance.runtime import JsonLines, ParentWatch, StopSignals
+from cpf_guidance.runtime import JsonLines, ParentWatch, StopSignals, log_to_stderr
 from cpf_guidance.vehicles.jsbsim_team import make_jsbsim_vehicle
 from cpf_guidance.records import RecordWriter, write_json
 from cpf_guidance.vehicles.ardupilot_json import (
@@ -92,6 +92,8 @@ from cpf_guidance.vehicles.ardupilot_json import (
     sensor_json,
 )
 from cpf_guidance.vehicles.json_aircraft import ServoFlownAircraft
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "DEFAULT_RATE_HZ",
@@ -454,10 +456,10 @@ class JsonPhysics:
                 if r.owed_us is None:
                     continue
                 if now - r.owed_since > self.opts.ack_timeout_s:
-                    print(f"json physics: aircraft {s.spec.aircraft_id}: no lockstep ack for "
-                          f"{self.opts.ack_timeout_s:g} s (frame {r.owed_us} µs owed, last ack "
-                          f"{r.acked_us} µs, physics time {self.t_us} µs); not waiting for its "
-                          f"{name} any more", file=sys.stderr)
+                    log.warning("aircraft %d: no lockstep ack for %g s (frame %s µs owed, "
+                                "last ack %s µs, physics time %d µs); not waiting for its %s "
+                                "any more", s.spec.aircraft_id, self.opts.ack_timeout_s,
+                                r.owed_us, r.acked_us, self.t_us, name)
                     r.give_up()
                     continue
                 owed = True
@@ -477,8 +479,8 @@ class JsonPhysics:
                         r.remind(now)
                 return True
             self.gate_timeouts += 1
-            print(f"json physics: no START from every relayed link in "
-                  f"{self.opts.gate_timeout_s:g} s; opening the gate", file=sys.stderr)
+            log.warning("no START from every relayed link in %g s; opening the gate",
+                        self.opts.gate_timeout_s)
         for r in relays:
             r.open()
         self.gate_open = True
@@ -614,6 +616,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ack-timeout-s", type=float, default=5.0)
     ap.add_argument("--exit-with-parent", action="store_true")
     args = ap.parse_args(argv)
+    log_to_stderr(__name__, "json physics: ")
     try:
         mission = load_mission(args.mission)
         opts = PhysicsOptions(mission, tuple(args.aircraft), args.log_dir, host=args.host,
@@ -622,7 +625,7 @@ def main(argv: list[str] | None = None) -> int:
                               exit_with_parent=args.exit_with_parent)
         physics = JsonPhysics(opts)
     except (ValueError, OSError, RuntimeError) as exc:
-        print(f"json physics: {exc}", file=sys.stderr)
+        log.error("%s", exc)
         return 2
     signals = StopSignals()
     try:
