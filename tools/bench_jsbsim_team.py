@@ -15,7 +15,7 @@ so that machine noise hits both alike:
 
 and prints both real-time factors and their ratio (best of ``--repeats``). ``--profile N``
 adds a cProfile of the N-aircraft simulation, its own time grouped by where it is spent;
-``--stages N`` times each stage of the road (a copy of the road's loop with timers, no
+``--stages N`` times each stage of the road (the road's own calls wrapped with timers, no
 profiler, so the shares are not distorted).
 
 This is a benchmark: it reads the wall clock (time.perf_counter), which no simulation code
@@ -89,7 +89,7 @@ def run_bare(mission: Mission) -> float:
 
 #: where the time of a profiled run goes, by source file (first match wins)
 GROUPS = (
-    ("JsbsimAircraft state/commands/envelope", ("vehicles/jsbsim.py", "geodesy.py")),
+    ("JsbsimAircraft state/commands/envelope", ("vehicles/jsbsim.py", "core/geodesy.py")),
     ("vehicle (vehicles/jsbsim_team.py)", ("vehicles/jsbsim_team.py",)),
     ("telemetry quantize (wire/telemetry.py)", ("wire/telemetry.py",)),
     ("ArduPlane endpoint (standin/ endpoint, modes, commands, streams)",
@@ -98,10 +98,12 @@ GROUPS = (
     ("pymavlink generated (wire/cpfmav.py)", ("wire/cpfmav.py",)),
     ("companion core (companion/core.py)", ("companion/core.py",)),
     ("stand-in (standin/aircraft.py)", ("standin/aircraft.py",)),
-    ("estimation noise (estimation.py)", ("estimation.py",)),
+    ("estimation noise (vehicles/estimation.py)", ("vehicles/estimation.py",)),
     ("agent, coordination, paths (core/)", ("/core/",)),
-    ("run log (runfolder.py)", ("runfolder.py",)),
-    ("team runner (simulate.py, bus.py)", ("simulate.py", "bus.py")),
+    ("stand-in world (standin/world.py)", ("standin/world.py",)),
+    ("run log (session/runfolder.py)", ("session/runfolder.py",)),
+    ("team runner (session/inprocess.py, session/bus.py)",
+     ("session/inprocess.py", "session/bus.py")),
 )
 
 
@@ -134,106 +136,64 @@ def profile(mission: Mission) -> None:
     print(f"{'total':44s} {total:7.3f} {100.0:6.1f}% {total * per:18.1f}")
 
 
-def stages(mission: Mission) -> None:
-    """Wall time per call of each stage of the autopilot road, without a profiler.
+#: the calls of the autopilot road timed by :func:`stages`: (label, module, class, method)
+STAGES = (
+    ("world: pilot and link states", "cpf_guidance.standin.world", "StandInWorld", "begin_frame"),
+    ("world: telemetry and replies out", "cpf_guidance.standin.world", "StandInWorld", "frame_out"),
+    ("world: commands applied", "cpf_guidance.standin.world", "StandInWorld", "apply"),
+    ("world: log rows, vehicles advanced", "cpf_guidance.standin.world", "StandInWorld",
+     "end_frame"),
+    ("  of which: JSBSim vehicle advance", "cpf_guidance.vehicles.jsbsim_team", "JsbsimVehicle",
+     "advance"),
+    ("companion core: telemetry in", "cpf_guidance.companion.core", "CompanionCore",
+     "on_autopilot"),
+    ("companion core: guidance step", "cpf_guidance.companion.core", "CompanionCore", "poll"),
+    ("commands: LinkCodec.encode", "cpf_guidance.wire.codec", "LinkCodec", "encode"),
+    ("commands: LinkCodec.decode_datagram", "cpf_guidance.wire.codec", "LinkCodec",
+     "decode_datagram"),
+    ("bus: deliver", "cpf_guidance.session.bus", "InMemoryBus", "deliver"),
+    ("run log: TeamLog.add", "cpf_guidance.session.runfolder", "TeamLog", "add"),
+)
 
-    The loop is a copy of ``simulate._autopilot_frames`` with a timer around each call;
-    keep it in step with that function.
-    """
-    from cpf_guidance.mission.faults import LinkFaults
-    from cpf_guidance.session.bus import InMemoryBus
-    from cpf_guidance.core.agent import Agent
-    from cpf_guidance.core.types import seconds
-    from cpf_guidance.wire.codec import LinkCodec
-    from cpf_guidance.companion.core import (
-        ONBOARD_COMPONENT_ID, CompanionConfig, CompanionCore,
-    )
-    from cpf_guidance.mission import build_agent_params
-    from cpf_guidance.session.runfolder import TeamLog
-    from cpf_guidance.seeding import rng
-    from cpf_guidance.standin.aircraft import build_standin
+
+def stages(mission: Mission) -> None:
+    """Wall time per frame of each stage of the autopilot road, without a profiler: the
+    road's own calls (:data:`STAGES`) wrapped with a timer for one run of
+    :func:`run_inprocess`, so the loop timed is the one ``cpf simulate`` runs."""
+    import importlib
 
     pc = time.perf_counter
-    vehicles = make_jsbsim_team(mission)
-    agents = {aid: Agent(build_agent_params(mission, aid)) for aid in sorted(vehicles)}
-    o = mission.origin
-    st = {aid: build_standin(mission, aid, vehicles[aid]) for aid in agents}
-    cores = {aid: CompanionCore(agents[aid], CompanionConfig(
-        aid, mission.guidance.rate_hz, o.lat_deg, o.lon_deg, o.alt_m)) for aid in agents}
-    up = {aid: LinkCodec(aid, ONBOARD_COMPONENT_ID) for aid in agents}
-    down = {aid: LinkCodec(aid, 1) for aid in agents}
-    log = TeamLog(mission)
-    net = mission.network
-    frame_us = mission.frame_us
-    bus = InMemoryBus(frame_us, LinkFaults(net.loss, net.delay_s, net.jitter_s,
-                                           net.duplicate, net.reorder),
-                      rng=rng(mission.seed, 0, "network"))
-    t: dict[str, float] = defaultdict(float)
+    spent: dict[str, float] = defaultdict(float)
+    saved = []
 
-    def to_standin(aid, t_us, msgs):
-        a = pc()
-        data = [up[aid].encode(x) for x in msgs]
-        b = pc()
-        dec = [m for x in data for m in down[aid].decode_datagram(x).messages]
-        c = pc()
-        replies = st[aid].command(t_us, dec)
-        d = pc()
-        for r in replies:
-            cores[aid].on_autopilot(r)
-        t["commands: LinkCodec.encode"] += b - a
-        t["commands: LinkCodec.decode_datagram"] += c - b
-        t["StandIn.command (endpoint: commands, demand)"] += d - c
+    def timed(label, fn):
+        def wrapper(*a, **kw):
+            t0 = pc()
+            try:
+                return fn(*a, **kw)
+            finally:
+                spent[label] += pc() - t0
+        return wrapper
 
-    for aid in agents:
-        to_standin(aid, 0, cores[aid].startup_messages())
-    n_frames = round(mission.session.duration_s * 1_000_000 / frame_us)
-    for k in range(n_frames):
-        t_us = k * frame_us
-        t_s = seconds(t_us)
-        a = pc()
-        inbox = bus.deliver(t_us)
-        t["bus"] += pc() - a
-        for aid in agents:
-            core = cores[aid]
-            a = pc()
-            st[aid].sensed(t_us)
-            b = pc()
-            msgs = st[aid].telemetry(t_us)
-            c = pc()
-            for m in msgs:
-                core.on_autopilot(m)
-            d = pc()
-            step = core.poll(inbox.get(aid, []))
-            e = pc()
-            bus.send(t_us, aid, list(step.to_neighbours))
-            f = pc()
-            t["StandIn.sensed (truth_input + estimation noise)"] += b - a
-            t["StandIn.telemetry (endpoint: quantize, messages)"] += c - b
-            t["CompanionCore.on_autopilot"] += d - c
-            t["CompanionCore.poll (estimate, Agent.step, commands)"] += e - d
-            t["bus"] += f - e
-            to_standin(aid, t_us, step.to_autopilot)
-            cmd = st[aid].last_command
-            a = pc()
-            truth = vehicles[aid].truth()
-            b = pc()
-            log.add(aid, t_s, truth, step.status, cmd.altitude_m)
-            c = pc()
-            t["JsbsimVehicle.truth"] += b - a
-            t["TeamLog.add (row, cross-track)"] += c - b
-        for veh in vehicles.values():
-            a = pc()
-            veh.advance(frame_us)
-            veh.outcome()
-            t["JsbsimVehicle.advance (JSBSim steps, envelope, state)"] += pc() - a
-    per = 1e6 / (n_frames * len(agents))
-    total = sum(t.values())
-    print(f"\nstages of the autopilot road, {mission.name} ({len(agents)} aircraft, "
-          f"{mission.session.duration_s:g} s), wall time without a profiler")
-    print(f"{'':56s} {'µs/aircraft-frame':>18s} {'share':>7s}")
-    for name, v in sorted(t.items(), key=lambda kv: -kv[1]):
-        print(f"{name:56s} {v * per:18.1f} {100 * v / total:6.1f}%")
-    print(f"{'total':56s} {total * per:18.1f}")
+    for label, module, cls, name in STAGES:
+        owner = getattr(importlib.import_module(module), cls)
+        saved.append((owner, name, getattr(owner, name)))
+        setattr(owner, name, timed(label, getattr(owner, name)))
+    try:
+        t0 = pc()
+        summary, _ = run_inprocess(mission, "jsbsim", None, plots=False)
+        total = pc() - t0
+    finally:
+        for owner, name, fn in saved:
+            setattr(owner, name, fn)
+    n_frames = round(mission.session.duration_s * mission.guidance.rate_hz)
+    loop = summary["loop_wall_s"]
+    print(f"\nstages of the autopilot road, {mission.name} ({len(mission.aircraft)} aircraft, "
+          f"{mission.session.duration_s:g} s): µs per frame (all aircraft), timers on")
+    for label, *_ in STAGES:
+        print(f"  {label:44s} {1e6 * spent[label] / n_frames:9.1f}")
+    print(f"  {'frame loop (loop_wall_s)':44s} {1e6 * loop / n_frames:9.1f}")
+    print(f"  {'run (trim, loop, summary)':44s} {1e6 * total / n_frames:9.1f}")
 
 
 def main() -> None:
