@@ -4,11 +4,13 @@ pymavlink's generated ``MAVLink_message._pack`` and ``MAVLink.decode`` rebuild t
 things for every frame (a header object, bytearray copies, a CRC object, the field order
 of the message type); in a lockstep SITL that is a good part of a frame's cost. Here:
 
-- :func:`pack_unsigned` takes the payload from the message class's own generated ``pack``
-  (so field order, arrays, extensions and char fields are pymavlink's), and builds the
-  header, the trailing-zero truncation and the CRC-16/MCRF4XX (with CRC_EXTRA) itself;
+- :func:`pack_unsigned` packs the payload with the argument list of the message class's own
+  generated ``pack`` (so field order, arrays, extensions and char fields are pymavlink's),
+  compiled once per type into one function, and builds the header, the trailing-zero
+  truncation and the CRC-16/MCRF4XX (with CRC_EXTRA) itself;
 - :func:`unpack_unsigned` checks the CRC, unpacks the payload with the class's precompiled
-  ``struct`` and a per-type plan of the field order, and builds the message object the way
+  ``struct`` and a per-type plan of the field order (one ``itemgetter`` where no field is
+  an array) and of its char fields, and builds the message object the way
   ``MAVLink.decode`` does (``_msgbuf``, ``_payload``, ``_crc``, ``_header``).
 
 Both produce exactly what pymavlink produces (a test compares them message type by message
@@ -18,7 +20,11 @@ without ``fastcrc`` take pymavlink's own road (:data:`AVAILABLE` is False then).
 
 from __future__ import annotations
 
+import inspect
+import operator
+import re
 import struct
+import textwrap
 
 from cpf_guidance.wire import cpfmav
 
@@ -39,8 +45,50 @@ class FrameError(Exception):
         self.crc = crc
 
 
+_PACK_CALL = re.compile(r"return self\._pack\(mav, self\.crc_extra, self\.unpacker\.pack\((.*)\), "
+                        r"force_mavlink1=force_mavlink1\)\s*$", re.S)
+
+
 def _capture(mav, crc_extra, payload, force_mavlink1=False):
     return payload
+
+
+class _PackPlan:
+    """How to pack one message type: its payload function, CRC_EXTRA byte and id."""
+
+    __slots__ = ("crc_extra", "mid", "payload")
+
+    def __init__(self, cls) -> None:
+        self.mid = cls.id  # not msg.id: some messages have a field called id
+        self.crc_extra = bytes((cls.crc_extra,))
+        self.payload = _payload_function(cls)
+
+
+def _payload_function(cls):
+    """``msg -> payload bytes`` of a message class: the very argument list of its generated
+    ``pack`` compiled into one function (no per-frame attribute juggling); a ``pack`` of
+    another shape is called as it is, its payload captured."""
+    try:
+        src = textwrap.dedent(inspect.getsource(cls.pack)).splitlines()
+    except (OSError, TypeError):
+        src = []
+    body = "\n".join(line for line in src[1:] if line.strip())
+    match = _PACK_CALL.fullmatch(body.strip())
+    if match is None or "\n" in match.group(1):
+
+        def via_pack(msg):
+            msg._pack = _capture  # the class's generated pack() hands over its payload
+            try:
+                return cls.pack(msg, None)
+            finally:
+                del msg._pack
+
+        return via_pack
+    code = f"lambda self, _p=_p: _p({match.group(1)})"
+    return eval(code, {"_p": cls.unpacker.pack})  # noqa: S307 - pymavlink's own expression
+
+
+_PACK_PLANS: dict[type, _PackPlan] = {}
 
 
 def pack_unsigned(msg: cpfmav.MAVLink_message, seq: int, src_system: int,
@@ -49,16 +97,15 @@ def pack_unsigned(msg: cpfmav.MAVLink_message, seq: int, src_system: int,
     would give; the message's ``_header``, ``_payload``, ``_msgbuf`` and ``_crc`` are set as
     pymavlink sets them."""
     cls = type(msg)
-    msg._pack = _capture  # the class's generated pack() hands over its payload
-    try:
-        payload = cls.pack(msg, None)
-    finally:
-        del msg._pack
+    plan = _PACK_PLANS.get(cls)
+    if plan is None:
+        plan = _PACK_PLANS[cls] = _PackPlan(cls)
+    payload = plan.payload(msg)
     body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 truncation, at least 1 byte
-    mid = cls.id  # not msg.id: some messages have a field called id
+    mid = plan.mid
     n = len(body)
     header = _HEADER.pack(253, n, 0, 0, seq, src_system, src_component, mid & 0xFFFF, mid >> 16)
-    crc = _crc16(bytes((cls.crc_extra,)), _crc16(body, _crc16(header[1:], 0xFFFF)))
+    crc = _crc16(plan.crc_extra, _crc16(body, _crc16(header[1:], 0xFFFF)))
     frame = header + body + _CRC.pack(crc)
     msg._header = _Header(mid, 0, 0, n, seq, src_system, src_component)
     msg._payload = body
@@ -68,7 +115,10 @@ def pack_unsigned(msg: cpfmav.MAVLink_message, seq: int, src_system: int,
 
 
 class _Plan:
-    __slots__ = ("arrays", "cls", "crc_extra", "orders", "size", "unpacker")
+    """How to unpack one message type: its struct, the field order of its constructor (one
+    C call where no field is an array), which fields are chars."""
+
+    __slots__ = ("arrays", "chars", "cls", "crc_extra", "orders", "size", "unpacker")
 
     def __init__(self, cls) -> None:
         self.cls = cls
@@ -77,11 +127,14 @@ class _Plan:
         self.crc_extra = bytes((cls.crc_extra,))
         lens = cls.lengths
         if sum(lens) == len(lens):
-            self.orders = tuple(cls.orders)
+            self.orders = operator.itemgetter(*cls.orders) if len(cls.orders) > 1 else None
             self.arrays = None
         else:
             self.orders = None
             self.arrays = tuple((sum(lens[:o]), lens[o]) for o in cls.orders)
+        if self.orders is None and self.arrays is None:
+            self.arrays = tuple((o, 1) for o in cls.orders)
+        self.chars = tuple(i for i, t in enumerate(cls.fieldtypes) if t == "char")
 
 
 _PLANS: dict[int, _Plan] = {}
@@ -107,21 +160,20 @@ def unpack_unsigned(frame: bytes, msgid: int) -> cpfmav.MAVLink_message:
     except struct.error:
         raise FrameError(False) from None
     if plan.orders is not None:
-        tlist = [t[o] for o in plan.orders]
+        tlist = list(plan.orders(t))
     else:
         tlist = []
         for tip, n in plan.arrays:
             f = t[tip]
             tlist.append(f if n == 1 or isinstance(f, bytes) else list(t[tip:tip + n]))
-    for i, elem in enumerate(tlist):
-        if isinstance(elem, bytes):
-            tlist[i] = elem.rstrip(b"\x00")
+    for i in plan.chars:
+        tlist[i] = tlist[i].rstrip(b"\x00")
     try:
         m = plan.cls(*tlist)
     except Exception:  # noqa: BLE001 - as pymavlink: refuse, never raise further
         raise FrameError(False) from None
-    m._msgbuf = bytearray(frame)
-    m._payload = m._msgbuf[6:-2]  # sic: pymavlink's offset for MAVLink 2 too
+    m._msgbuf = msgbuf = bytearray(frame)
+    m._payload = msgbuf[6:-2]  # sic: pymavlink's offset for MAVLink 2 too
     m._crc = crc
     m._header = _Header(msgid, frame[2], frame[3], frame[1], frame[4], frame[5], frame[6])
     return m

@@ -72,3 +72,11 @@ def test_bad_crc_and_short_payloads_are_refused_like_pymavlink():
         fastframe.unpack_unsigned(bytes(frame), cpfmav.MAVLINK_MSG_ID_ATTITUDE)
     assert err.value.crc
     assert LinkCodec(2, 1).decode_datagram(bytes(frame)).rejects[0].value == "bad_crc"
+
+
+def test_every_message_type_packs_with_its_compiled_argument_list():
+    """The compiled payload function exists for every type (none falls back to calling the
+    generated pack), so the byte-for-byte test above checks the compiled road."""
+    fallbacks = [cls.msgname for cls in cpfmav.mavlink_map.values()
+                 if fastframe._payload_function(cls).__name__ == "via_pack"]
+    assert fallbacks == []
