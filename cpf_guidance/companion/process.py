@@ -214,8 +214,7 @@ class AutopilotLink:
             return False
         frames = [self.codec.encode(m) for m in msgs]
         if self.tlog is not None:
-            for f in frames:
-                self.tlog.write(t_us, f)
+            self.tlog.write_frames(t_us, frames)
         data = b"".join(frames)
         if kind is Datagram.ACK:
             self._answer = (tuple(msgs), data)

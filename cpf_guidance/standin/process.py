@@ -239,10 +239,7 @@ class VehicleProcess:
         rep = [enc(m) for m in replies]
         tel = [enc(m) for m in telemetry]
         if log and h.tlog is not None:
-            for f in rep:
-                h.tlog.write(t_us, f)
-            for f in tel:
-                h.tlog.write(t_us, f)
+            h.tlog.write_frames(t_us, rep + tel)
         tel_bytes = b"".join(tel)
         return b"".join(rep) + tel_bytes, tel_bytes
 
@@ -311,8 +308,7 @@ class VehicleProcess:
             data, addr = item
             msgs = h.codec.decode_datagram(data).messages
             if tlog is not None and not (lockstep and self._is_copy(h, msgs, addr, t_us)):
-                for m in msgs:
-                    tlog.write(max(t_us, 0), bytes(m.get_msgbuf()))
+                tlog.write_frames(max(t_us, 0), [m.get_msgbuf() for m in msgs])
             mine = []
             for m in msgs:
                 if m.get_srcSystem() != aid or m.get_srcComponent() == 1:

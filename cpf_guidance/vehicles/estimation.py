@@ -113,11 +113,9 @@ class TelemetryEstimator:
         de = s.bias_e_m + s.position_m * n[1]
         north, east = truth.north_m + dn, truth.east_m + de
         lat, lon, _ = tangent_plane(*self.origin).local_to_geodetic(north, east, 0.0)
-        est = replace(
-            truth, north_m=north, east_m=east, lat_deg=lat, lon_deg=lon,
-            **_noisy_motion(s, truth, n),
-        )
-        return replace(self._delay(est), t_us=truth.t_us) if self._delay.frames else est
+        est = truth.replaced(
+            north_m=north, east_m=east, lat_deg=lat, lon_deg=lon, **_noisy_motion(s, truth, n))
+        return self._delay(est).replaced(t_us=truth.t_us) if self._delay.frames else est
 
 
 def noise_from_mission(noise) -> NoiseSpec:

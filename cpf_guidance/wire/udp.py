@@ -31,6 +31,7 @@ import os
 import socket
 import struct
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import BinaryIO
 
@@ -291,6 +292,27 @@ class TlogWriter:
             raise ValueError("TlogWriter is closed")
         self._f.write(_STAMP.pack(self.epoch_us + t_us) + packet)
         self.packets += 1
+        now = time.monotonic()
+        if now >= self._next_flush:
+            self._next_flush = now + self.flush_s
+            self._f.flush()
+
+    def write_frames(self, t_us: int, packets: Iterable[bytes | bytearray]) -> None:
+        """Append MAVLink frames received or sent together at simulated time ``t_us``, each
+        with its stamp, in one write: the file's bytes are those of :meth:`write` frame by
+        frame."""
+        if self._f is None:
+            raise ValueError("TlogWriter is closed")
+        stamp = _STAMP.pack(self.epoch_us + t_us)
+        n0 = self.packets
+        parts = []
+        for packet in packets:
+            parts.append(stamp)
+            parts.append(packet)
+        self.packets = n0 + len(parts) // 2
+        if not parts:
+            return
+        self._f.write(b"".join(parts))
         now = time.monotonic()
         if now >= self._next_flush:
             self._next_flush = now + self.flush_s

@@ -233,3 +233,18 @@ def test_in_process_and_wire_estimates_are_bit_identical():
         origin_alt_m=ORIGIN[2],
     )
     assert wire == direct
+
+
+def test_replaced_is_dataclasses_replace():
+    from dataclasses import fields, replace
+
+    s = make_state(t_us=123_456, throttle_frac=0.4, wind_n_mps=-2.0, down_m=-100.0)
+    names = [f.name for f in fields(TelemetryInput)]
+    for i, name in enumerate(names):
+        value = 1000 + i if name == "t_us" else 0.5 + i
+        assert s.replaced(**{name: value}) == replace(s, **{name: value})
+    both = {"airspeed_mps": 17.25, "t_us": 9}
+    assert s.replaced(**both) == replace(s, **both)
+    assert s.replaced() == s
+    with pytest.raises(KeyError):
+        s.replaced(no_such_field=1.0)

@@ -158,3 +158,18 @@ def test_plain_mavlogdump_reads_it_too(tmp_path):
     assert len(lines) == 8
     assert sum("HEARTBEAT" in ln for ln in lines) == 4
     assert sum("UNKNOWN_24000" in ln for ln in lines) == 4  # without the dialect: not lost
+
+
+def test_frames_written_together_are_the_bytes_of_frames_written_one_by_one(tmp_path):
+    codec = LinkCodec(3, 1)
+    frames = [codec.encode(cpfmav.MAVLink_heartbeat_message(1, 3, 217, 15, 4, 3)),
+              bytearray(codec.encode(cpfmav.MAVLink_attitude_message(5, 0.1, 0.2, 0.3, 0, 0, 0)))]
+    with TlogWriter(tmp_path / "one.tlog", epoch_us=7) as one, \
+            TlogWriter(tmp_path / "all.tlog", epoch_us=7) as together:
+        for t_us in (0, 20_000):
+            for f in frames:
+                one.write(t_us, bytes(f))
+            together.write_frames(t_us, frames)
+        together.write_frames(40_000, [])
+        assert together.packets == one.packets == 4
+    assert (tmp_path / "all.tlog").read_bytes() == (tmp_path / "one.tlog").read_bytes()
