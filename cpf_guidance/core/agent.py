@@ -186,7 +186,8 @@ class Agent:
 
         q = c.q(t_s)
         self.status = AgentStatus(
-            t_s=t_s, gamma_m=gamma, theta_m=c.theta(t_s), vr_mps=vr, q_m=q, q_ref_m=c.q_ref,
+            t_s=t_s, gamma_m=gamma, theta_m=gamma - c.p.along_m,  # c.theta(t_s), from this γ
+            vr_mps=vr, q_m=q, q_ref_m=c.q_ref,
             bound_m=c.p.beta * abs(q) + c.p.mu_m, e1_m=e1, e2_m=e2, speed_cmd_mps=v_f,
             turn_rate_rps=omega, roll_cmd_rad=roll_c, airspeed_cmd_mps=air_c,
             roll_saturated=sat[0], airspeed_saturated=sat[1],

@@ -153,6 +153,7 @@ class Coordinator:
     def __init__(self, params: CoordinationParams) -> None:
         self.p = params
         self.views: dict[int, NeighbourView] = {}
+        self._view_ids: tuple[int, ...] = ()  # sorted keys of views (set by start() only)
         self.counters = CoordinationCounters()
         self.events: list[EventRecord] = []
         self.started = False
@@ -180,12 +181,18 @@ class Coordinator:
         return self.gamma(t_s) - self.p.along_m
 
     def active_views(self) -> list[tuple[int, NeighbourView]]:
-        return [(j, v) for j, v in sorted(self.views.items()) if v.active and v.known]
+        """The neighbours counted in q_i and ξ_i, by id."""
+        views = self.views
+        return [(j, v) for j in self._view_ids if (v := views[j]).active and v.known]
 
     def q(self, t_s: float) -> float:
-        """q_i(t) from what i knows now."""
+        """q_i(t) from what i knows now: Σ_j (θ_i(t) − θ_j(t)) over the active views, in id
+        order (each term as :meth:`NeighbourView.theta_at` writes θ_j)."""
         th = self.theta(t_s)
-        return sum(th - v.theta_at(t_s, self.p.vd_mps) for _, v in self.active_views())
+        vd = self.p.vd_mps
+        views = self.views
+        return sum([th - (v.theta_m + (vd + v.vr_mps) * (t_s - v.stamp_s))
+                    for j in self._view_ids if (v := views[j]).active and v.known])
 
     def xi(self) -> float:
         """ξ_i = Σ_j (v_r,i − v_r,j): the slope of q_i until the next change of knowledge."""
@@ -205,6 +212,7 @@ class Coordinator:
                 self.views[j] = NeighbourView(priors[j], 0.0, t_s, heard_s=t_s)
             else:
                 self.views[j] = NeighbourView(0.0, 0.0, t_s, heard_s=t_s, known=False)
+        self._view_ids = tuple(sorted(self.views))
         for msg in sorted(inbox, key=inbox_order):
             self._receive(t_s, msg)
         self._event(t_s, MessageKind.EVENT | MessageKind.INITIAL)
