@@ -60,11 +60,11 @@ import enum
 import math
 from collections import Counter
 from collections.abc import Iterable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 from cpf_guidance.core.agent import Agent, AgentStatus
 from cpf_guidance.core.atmosphere import eas2tas_isa
-from cpf_guidance.core.types import CoordMessage, Outbound, seconds
+from cpf_guidance.core.types import CoordMessage, Outbound, replaced, seconds
 from cpf_guidance.wire import cpfmav
 from cpf_guidance.wire.codec import (
     guided_change_altitude, guided_change_speed, set_attitude_target_roll, set_message_interval,
@@ -426,8 +426,8 @@ class CompanionCore:
             est = None
         ratio = self.eas2tas
         if est is not None:
-            est = replace(est, airspeed_mps=est.airspeed_mps * ratio,  # VFR_HUD is EAS
-                          eas2tas=ratio)
+            est = replaced(est, airspeed_mps=est.airspeed_mps * ratio,  # VFR_HUD is EAS
+                           eas2tas=ratio)
         if est is None or not _finite_estimate(est):
             # never fly on NaN: hold, say nothing (the autopilot lapses to loiter in 3 s)
             self.counters.invalid_telemetry += 1

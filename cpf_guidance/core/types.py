@@ -13,14 +13,18 @@ in-process run and a MAVLink run build bit-identical floats from the same stamp.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
+import operator
 from dataclasses import dataclass
+from typing import Any, TypeVar
 
 __all__ = [
     "seconds",
     "micros",
     "TEAM_EPOCH_UNIX_US",
+    "replaced",
     "VehicleEstimate",
     "course_over_ground_rad",
     "AutopilotCommand",
@@ -49,6 +53,33 @@ def seconds(t_us: int) -> float:
 def micros(t_s: float) -> int:
     """Integer microseconds nearest to ``t_s`` seconds."""
     return int(round(t_s * 1_000_000))
+
+
+_D = TypeVar("_D")
+_REPLACE_PLANS: dict[type, tuple[operator.attrgetter, dict[str, int]] | None] = {}
+
+
+def replaced(obj: _D, **changes: Any) -> _D:
+    """``dataclasses.replace(obj, **changes)``, without its walk over the fields' metadata on
+    every call (the hot paths replace a field or two of a 10- or 22-field state per aircraft
+    and frame): the fields' values read by one ``attrgetter``, the changes put in by index,
+    the class called with them in field order. A dataclass with a non-``init`` field takes
+    ``dataclasses.replace`` itself."""
+    cls = type(obj)
+    plan = _REPLACE_PLANS.get(cls, False)
+    if plan is False:
+        fs = dataclasses.fields(cls)  # type: ignore[arg-type]
+        names = tuple(f.name for f in fs)
+        plan = _REPLACE_PLANS[cls] = (operator.attrgetter(*names),
+                                      {n: i for i, n in enumerate(names)}) \
+            if len(names) > 1 and all(f.init for f in fs) else None
+    if plan is None:
+        return dataclasses.replace(obj, **changes)  # type: ignore[type-var]
+    get, index = plan
+    values = list(get(obj))
+    for name, value in changes.items():
+        values[index[name]] = value
+    return cls(*values)
 
 
 @dataclass(frozen=True, slots=True)

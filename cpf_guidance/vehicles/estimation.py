@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import collections
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from cpf_guidance.core.types import VehicleEstimate
+from cpf_guidance.core.types import VehicleEstimate, replaced
 from cpf_guidance.core.geodesy import tangent_plane
 
 __all__ = ["NoiseSpec", "Estimator", "TelemetryEstimator", "noise_from_mission"]
@@ -78,14 +78,14 @@ class Estimator:
         if s.zero:
             return truth
         n = self.rng.standard_normal(6)
-        est = replace(
+        est = replaced(
             truth,
             north_m=truth.north_m + s.bias_n_m + s.position_m * n[0],
             east_m=truth.east_m + s.bias_e_m + s.position_m * n[1],
             **_noisy_motion(s, truth, n),
         )
         # a delayed solution keeps the current time stamp (the guidance cannot tell)
-        return replace(self._delay(est), t_s=truth.t_s) if self._delay.frames else est
+        return replaced(self._delay(est), t_s=truth.t_s) if self._delay.frames else est
 
 
 class TelemetryEstimator:
@@ -113,9 +113,9 @@ class TelemetryEstimator:
         de = s.bias_e_m + s.position_m * n[1]
         north, east = truth.north_m + dn, truth.east_m + de
         lat, lon, _ = tangent_plane(*self.origin).local_to_geodetic(north, east, 0.0)
-        est = truth.replaced(
-            north_m=north, east_m=east, lat_deg=lat, lon_deg=lon, **_noisy_motion(s, truth, n))
-        return self._delay(est).replaced(t_us=truth.t_us) if self._delay.frames else est
+        est = replaced(truth, north_m=north, east_m=east, lat_deg=lat, lon_deg=lon,
+                       **_noisy_motion(s, truth, n))
+        return replaced(self._delay(est), t_us=truth.t_us) if self._delay.frames else est
 
 
 def noise_from_mission(noise) -> NoiseSpec:

@@ -38,9 +38,8 @@ as plain floats; truth, stand-ins and companions all use it.
 from __future__ import annotations
 
 import math
-import operator
 import struct
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 from cpf_guidance.core.types import VehicleEstimate, seconds
 from cpf_guidance.core.geodesy import tangent_plane
@@ -144,19 +143,6 @@ class TelemetryInput:
     @property
     def groundspeed_mps(self) -> float:
         return math.hypot(self.vn_mps, self.ve_mps)
-
-    def replaced(self, **changes: float) -> TelemetryInput:
-        """``dataclasses.replace(self, **changes)`` without its walk over the fields' metadata
-        on every call (the stand-ins' hot path: three per aircraft and frame)."""
-        values = list(_TELEMETRY_INPUT_VALUES(self))
-        for name, value in changes.items():
-            values[_TELEMETRY_INPUT_INDEX[name]] = value
-        return TelemetryInput(*values)
-
-
-_TELEMETRY_INPUT_FIELDS = tuple(f.name for f in fields(TelemetryInput))
-_TELEMETRY_INPUT_VALUES = operator.attrgetter(*_TELEMETRY_INPUT_FIELDS)
-_TELEMETRY_INPUT_INDEX = {name: i for i, name in enumerate(_TELEMETRY_INPUT_FIELDS)}
 
 
 # ---------------------------------------------------------------------------------------------

@@ -235,16 +235,22 @@ def test_in_process_and_wire_estimates_are_bit_identical():
     assert wire == direct
 
 
+
 def test_replaced_is_dataclasses_replace():
     from dataclasses import fields, replace
 
+    from cpf_guidance.core.types import AutopilotCommand, VehicleEstimate, replaced
+
     s = make_state(t_us=123_456, throttle_frac=0.4, wind_n_mps=-2.0, down_m=-100.0)
-    names = [f.name for f in fields(TelemetryInput)]
-    for i, name in enumerate(names):
-        value = 1000 + i if name == "t_us" else 0.5 + i
-        assert s.replaced(**{name: value}) == replace(s, **{name: value})
+    e = VehicleEstimate(1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 0.1, 0.2, 0.3, 0.4, 1.1)
+    for obj in (s, e):
+        for i, f in enumerate(fields(obj)):
+            value = 1000 + i if f.name == "t_us" else 0.5 + i
+            assert replaced(obj, **{f.name: value}) == replace(obj, **{f.name: value})
+        assert replaced(obj) == obj
+        with pytest.raises(KeyError):
+            replaced(obj, no_such_field=1.0)
     both = {"airspeed_mps": 17.25, "t_us": 9}
-    assert s.replaced(**both) == replace(s, **both)
-    assert s.replaced() == s
-    with pytest.raises(KeyError):
-        s.replaced(no_such_field=1.0)
+    assert replaced(s, **both) == replace(s, **both)
+    cmd = AutopilotCommand(0.1, 20.0, 100.0)
+    assert replaced(cmd, roll_rad=0.2) == replace(cmd, roll_rad=0.2)
