@@ -337,7 +337,24 @@ class LinkCodec:
         messages: list[MAVLinkMessage] = []
         rejects: list[RejectReason] = []
         i = 0
+        # the common frame (unsigned MAVLink 2 of a known type, whole) straight to fastframe,
+        # as _decode_frame takes it; anything else, or a failure, goes the general way below
+        fast = self.signing is None and _fast.AVAILABLE
+        known, unpack, frame_error = cpfmav.mavlink_map, _fast.unpack_unsigned, _fast.FrameError
         while i < n:
+            if fast and data[i] == _V2 and data[i + 2:i + 3] == b"\x00":
+                end = i + _V2_OVERHEAD + data[i + 1]
+                if end <= n:
+                    msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
+                    if msgid in known:
+                        try:
+                            messages.append(unpack(data[i:end], msgid))
+                        except frame_error:
+                            pass
+                        else:
+                            bad = False
+                            i = end
+                            continue
             size = frame_size(data, i)
             if size is None:
                 if not bad:

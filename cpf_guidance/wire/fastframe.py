@@ -175,5 +175,8 @@ def unpack_unsigned(frame: bytes, msgid: int) -> cpfmav.MAVLink_message:
     m._msgbuf = msgbuf = bytearray(frame)
     m._payload = msgbuf[6:-2]  # sic: pymavlink's offset for MAVLink 2 too
     m._crc = crc
-    m._header = _Header(msgid, frame[2], frame[3], frame[1], frame[4], frame[5], frame[6])
+    # the header the constructor made (fresh, msgId already set) filled in as decode's own
+    h = m._header
+    h.incompat_flags, h.compat_flags, h.mlen = frame[2], frame[3], frame[1]
+    h.seq, h.srcSystem, h.srcComponent = frame[4], frame[5], frame[6]
     return m
