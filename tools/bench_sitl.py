@@ -9,7 +9,8 @@ each road's cost as a multiple of it, beside its target:
 - the lockstep SITL's frame loop (the vehicle's ``loop_wall_s``) of the base mission with 3
   aircraft at its guidance rate, the same at 50 Hz guidance, and with 10 aircraft (ring);
 - the in-process JSBSim road (``cpf simulate``: the summary's ``loop_wall_s``);
-- one Agent.step of the unicycle road (paper_fig3) against one JSBSim step of cpfuav;
+- one Agent.step of the unicycle road (paper_fig3; its inputs recorded, then replayed and
+  timed as a whole) against one JSBSim step of cpfuav;
 - the SITL session's overhead (its wall time minus the loop: start-up, trim, run folder,
   plots) against one ``cpf --help`` (a fresh interpreter);
 - the peak memory (wait4's max RSS) of ``cpf simulate paper_fig3 --model unicycle`` for
@@ -44,6 +45,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import math
 import os
 import statistics
 import subprocess
@@ -198,26 +200,34 @@ def _sitl(mission, model: str) -> tuple[float, float, dict]:
                                         for k, v in sess.get("phases_s", {}).items()}
 
 
-def _agent_step_s(mission) -> float:
-    """Mean wall time of one Agent.step in the unicycle in-process run of ``mission``."""
+def _agent_step_s(mission, repeat: int = 3) -> float:
+    """Wall time of one Agent.step of the unicycle in-process run of ``mission``: every
+    step's inputs recorded in one run, then replayed on fresh agents, timed as a whole (no
+    timer around each call), the best of ``repeat`` replays."""
     from cpf_guidance.core import agent as agent_mod
-    spent = [0.0, 0]
+    from cpf_guidance.mission import build_agent_params
+
+    calls = []
     step = agent_mod.Agent.step
 
-    def timed(self, *a, **k):
-        t0 = time.perf_counter()
-        try:
-            return step(self, *a, **k)
-        finally:
-            spent[0] += time.perf_counter() - t0
-            spent[1] += 1
+    def recorded(self, t_s, est, inbox):
+        calls.append((self.id, t_s, est, list(inbox)))
+        return step(self, t_s, est, inbox)
 
-    agent_mod.Agent.step = timed
+    agent_mod.Agent.step = recorded
     try:
         run_inprocess(mission, "unicycle", None, plots=False, road="direct")
     finally:
         agent_mod.Agent.step = step
-    return spent[0] / max(spent[1], 1)
+    best = math.inf
+    for _ in range(repeat):
+        agents = {aid: agent_mod.Agent(build_agent_params(mission, aid))
+                  for aid in {c[0] for c in calls}}
+        t0 = time.perf_counter()
+        for aid, t_s, est, inbox in calls:
+            agents[aid].step(t_s, est, inbox)
+        best = min(best, time.perf_counter() - t0)
+    return best / max(len(calls), 1)
 
 
 def targets(args) -> int:
