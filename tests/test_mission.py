@@ -261,3 +261,30 @@ def test_one_override_setter_for_set_and_campaigns():
         apply_overrides(data, ["aircraft[2].id=3"])
     with pytest.raises(MissionError, match="empty key"):
         apply_overrides(data, ["=3"])
+
+
+def test_libyaml_reads_every_shipped_mission_as_the_python_parser_does():
+    """The mission loader takes libyaml's parser when PyYAML has it: the same data as the
+    pure-Python parser for every shipped mission (NaN compared as NaN)."""
+    import math
+
+    import yaml
+
+    from cpf_guidance.mission.load import _YAML_LOADER
+    from cpf_guidance.resources import mission_configs_root
+
+    def same(a, b):
+        if isinstance(a, float) and isinstance(b, float):
+            return a == b or (math.isnan(a) and math.isnan(b))
+        if isinstance(a, dict):
+            return isinstance(b, dict) and a.keys() == b.keys() and all(
+                same(a[k], b[k]) for k in a)
+        if isinstance(a, list):
+            return isinstance(b, list) and len(a) == len(b) and all(map(same, a, b))
+        return type(a) is type(b) and a == b
+
+    files = sorted(mission_configs_root().glob("*.yaml"))
+    assert len(files) >= 10
+    for f in files:
+        text = f.read_text()
+        assert same(yaml.load(text, Loader=_YAML_LOADER), yaml.load(text, Loader=yaml.SafeLoader)), f
