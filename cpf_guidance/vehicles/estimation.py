@@ -53,11 +53,15 @@ class DelayLine:
         return self._buf[0]
 
 
-def _noisy_motion(s: NoiseSpec, truth, n) -> dict:
-    """Velocity, roll and airspeed of one frame's estimate: ``truth`` plus the errors of the
-    draw ``n``, six standard normals in the order both estimators share (north, east, v_n,
-    v_e, roll, airspeed; the first two move the position, each estimator in its own way)."""
+def _draw_errors(s: NoiseSpec, truth, rng: np.random.Generator) -> dict:
+    """The one error model of both estimators, for one frame: six standard normals drawn in
+    this order (north, east, v_n, v_e, roll, airspeed); the position error is one offset,
+    bias plus noise, added to north/east (``north_m``/``east_m`` of the result), and the
+    velocity, roll and airspeed errors are added to ``truth``'s."""
+    n = rng.standard_normal(6).tolist()  # Python floats: the same values, faster
     return dict(
+        north_m=truth.north_m + (s.bias_n_m + s.position_m * n[0]),
+        east_m=truth.east_m + (s.bias_e_m + s.position_m * n[1]),
         vn_mps=truth.vn_mps + s.velocity_mps * n[2],
         ve_mps=truth.ve_mps + s.velocity_mps * n[3],
         roll_rad=truth.roll_rad + s.attitude_rad * n[4],
@@ -77,25 +81,16 @@ class Estimator:
         s = self.spec
         if s.zero:
             return truth
-        n = self.rng.standard_normal(6)
-        est = replaced(
-            truth,
-            north_m=truth.north_m + s.bias_n_m + s.position_m * n[0],
-            east_m=truth.east_m + s.bias_e_m + s.position_m * n[1],
-            **_noisy_motion(s, truth, n),
-        )
+        est = replaced(truth, **_draw_errors(s, truth, self.rng))
         # a delayed solution keeps the current time stamp (the guidance cannot tell)
         return replaced(self._delay(est), t_s=truth.t_s) if self._delay.frames else est
 
 
 class TelemetryEstimator:
-    """The same errors applied to the full state an autopilot reports (a
-    :class:`~cpf_guidance.wire.telemetry.TelemetryInput`), before it is quantized into
-    MAVLink: position noise and bias move north/east and, through the mission's map, lat/lon.
-    One draw of six normals per call, like :class:`Estimator`, and the same velocity, roll
-    and airspeed errors; the position error is added as one offset (bias plus noise) to
-    north/east, whose sum rounds differently from :class:`Estimator`'s, so the two are not
-    merged: either way round would change the flights' last bits."""
+    """:class:`Estimator`'s errors (the one model, :func:`_draw_errors`) applied to the full
+    state an autopilot reports (a :class:`~cpf_guidance.wire.telemetry.TelemetryInput`),
+    before it is quantized into MAVLink: the position error moves north/east and, through
+    the mission's map, lat/lon."""
 
     def __init__(self, spec: NoiseSpec, rng: np.random.Generator, frame_s: float,
                  origin_lat_deg: float, origin_lon_deg: float, origin_alt_m: float) -> None:
@@ -108,13 +103,10 @@ class TelemetryEstimator:
         s = self.spec
         if s.zero:
             return truth
-        n = self.rng.standard_normal(6).tolist()  # Python floats: the same values, faster
-        dn = s.bias_n_m + s.position_m * n[0]
-        de = s.bias_e_m + s.position_m * n[1]
-        north, east = truth.north_m + dn, truth.east_m + de
-        lat, lon, _ = tangent_plane(*self.origin).local_to_geodetic(north, east, 0.0)
-        est = replaced(truth, north_m=north, east_m=east, lat_deg=lat, lon_deg=lon,
-                       **_noisy_motion(s, truth, n))
+        err = _draw_errors(s, truth, self.rng)
+        lat, lon, _ = tangent_plane(*self.origin).local_to_geodetic(err["north_m"],
+                                                                    err["east_m"], 0.0)
+        est = replaced(truth, lat_deg=lat, lon_deg=lon, **err)
         return replaced(self._delay(est), t_us=truth.t_us) if self._delay.frames else est
 
 
