@@ -9,7 +9,8 @@
 - The vehicle process writes ``truth_<id>.rec`` (t_us, altitude_cmd_m, the vehicle's truth
   dict) for each aircraft and ``vehicle.json``; each companion writes ``status_<id>.rec``
   (t_us, engaged, the :class:`~cpf_guidance.core.agent.AgentStatus` fields) and
-  ``companion_<id>.json`` (counters, events).
+  ``companion_<id>.json`` (counters, events), results whose types are in
+  :mod:`cpf_guidance.process_results`.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import os
 import struct
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, fields
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -29,19 +30,15 @@ import numpy as np
 from cpf_guidance.core.agent import AgentStatus
 from cpf_guidance.core.coordination import EventRecord
 from cpf_guidance.core.types import MessageKind
-from cpf_guidance.results import AircraftTotals
 
 __all__ = [
     "STATUS_COLUMNS",
     "RecordWriter",
     "events_from_json",
     "events_to_json",
-    "read_json",
     "read_records",
     "status_from_row",
     "status_row",
-    "totals_from_json",
-    "totals_to_json",
     "write_json",
 ]
 
@@ -125,29 +122,12 @@ def write_json(path: str | os.PathLike[str], data: dict[str, Any]) -> None:
     os.replace(tmp, p)
 
 
-def read_json(path: str | os.PathLike[str]) -> dict[str, Any] | None:
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, ValueError):
-        return None
-
-
 def _default(x: Any) -> Any:
     if isinstance(x, (np.floating, np.integer)):
         return x.item()
     if isinstance(x, (set, frozenset, tuple)):
         return list(x)
     return str(x)
-
-
-def totals_to_json(t: AircraftTotals) -> dict[str, Any]:
-    return asdict(t)
-
-
-def totals_from_json(d: dict[str, Any]) -> AircraftTotals:
-    d = dict(d)
-    d["dropped"] = [tuple(x) for x in d.get("dropped", [])]
-    return AircraftTotals(**d)
 
 
 def events_to_json(events: Sequence[EventRecord]) -> list[list[float]]:

@@ -10,7 +10,8 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parents[1] / "cpf_guidance"
 
 #: shared plumbing at the top of the package, importable by every part
-SHARED = {"errors", "problems", "resources", "seeding", "runtime", "results", "records"}
+SHARED = {"errors", "problems", "resources", "seeding", "runtime", "results", "records",
+          "process_results"}
 #: part → the parts it may import (besides itself and SHARED)
 ALLOWED = {
     "core": set(),

@@ -107,14 +107,14 @@ from cpf_guidance.companion.neighbours import NeighbourLink
 from cpf_guidance.companion.clock import ClockMode
 from cpf_guidance.wire.udp import Address, LinkUrl, Scheme, TlogWriter
 from cpf_guidance.mission import Mission, build_agent_params, mission_graph, standin_boot_us
-from cpf_guidance.records import (
-    STATUS_COLUMNS,
-    RecordWriter,
-    events_to_json,
-    status_row,
-    totals_to_json,
-    write_json,
+from cpf_guidance.process_results import (
+    AutopilotLinkResult,
+    CompanionCounts,
+    CompanionResult,
+    CoordinationLinkResult,
+    StreamCounts,
 )
+from cpf_guidance.records import STATUS_COLUMNS, RecordWriter, status_row, write_json
 from cpf_guidance.results import agent_totals
 from cpf_guidance.runtime import JsonLines, ParentWatch, StopSignals
 from cpf_guidance.wire.signing import read_key, signing_config
@@ -555,7 +555,8 @@ class CompanionProcess:
         if self.opts.log_dir is None:
             return
         self._status_seq += 1
-        write_json(self.opts.log_dir / f"companion_{self.aid}.json", self.result(final))
+        write_json(self.opts.log_dir / f"companion_{self.aid}.json",
+                   self.result(final).to_json())
 
     # ------------------------------------------------------------------ loop
     def _take(self, msgs: list, now: float) -> None:
@@ -657,56 +658,46 @@ class CompanionProcess:
             self.stopped_by = f"signal {signals.signum}"
 
     # ------------------------------------------------------------------ results
-    def result(self, final: bool = True) -> dict:
+    def result(self, final: bool = True) -> CompanionResult:
         """The companion's status: counters, events, links (``final``: its end-of-run
         result; else a status written while it runs)."""
         totals, events = agent_totals(self.agent, self.core.session_shift_us(self.boot_us))
         c = self.core.counters
         ap, nl = self.autopilot, self.neighbours
-        return {
-            "aircraft": self.aid,
-            "t_us": self.t_us,
-            "final": final,
-            "status_seq": self._status_seq,
-            "stopped_by": self.stopped_by,
-            "state": self.core.state.value,
-            "totals": totals_to_json(totals),
-            "extra": self.core.report(self.boot_us),
-            "events": events_to_json(events),
-            "companion": {
-                "steps": c.steps, "roll_commands": c.roll_commands,
-                "speed_commands": c.speed_commands, "altitude_commands": c.altitude_commands,
-                "acks": {f"{cmd}:{res}": n for (cmd, res), n in sorted(c.acks.items())},
-                "dropped_before_engage": c.dropped_before_engage,
-                "clock_backwards": c.clock_backwards,
-                "invalid_telemetry": c.invalid_telemetry, "ticks": self.ticks,
-                "waiting_clock": c.waiting_clock, "clock_held": c.clock_held,
-                "answers_resent": self.answers_resent, "frame_copies": self.frame_copies,
-                "held_frames": self.held_frames,
-                "test_drops": self.drops.report() if self.drops is not None else {},
-            },
-            "autopilot_link": {
-                "frames_in": ap.codec.counters.frames_in, "frames_out": ap.codec.counters.frames_out,
-                "rejected": ap.codec.counters.rejected,
-                "rejects": ap.rejects_by_reason(),
-                "not_for_us": dict(ap.not_for_us), "send_errors": ap.sock.send_errors,
-                "signed": ap.codec.signing is not None,
-                "kernel_drops": ap.sock.kernel_drops(), "rcvbuf_bytes": ap.sock.rcvbuf_bytes,
-                "stream": {"opens": ap.sock.opens, "failures": ap.sock.failures}
-                if ap.stream else None,  # TCP, serial: connections made, and lost or refused
-            },
-            "coordination_link": {
-                "sent": nl.sent, "received": nl.received, "late": nl.late,
-                "overflow": nl.overflow, "rejected": nl.rejected,
-                "rejects": nl.rejects_by_reason(), "send_errors": nl.sock.send_errors,
-                "address": list(nl.local_address), "signed": nl.codec.signing is not None,
-                "silenced": nl.silenced, "lost": nl.lost, "duplicated": nl.duplicated,
-                "kernel_drops": nl.sock.kernel_drops(), "rcvbuf_bytes": nl.sock.rcvbuf_bytes,
-                "wire_lost": nl.wire_lost, "wire_duplicates": nl.wire_duplicates,
-                "resend_requests": nl.resend_requests, "resent": nl.resent,
-                "unrecovered": nl.unrecovered,
-            },
-        }
+        apc = ap.codec.counters
+        return CompanionResult(
+            aircraft=self.aid, t_autopilot_us=self.t_us, final=final,
+            status_seq=self._status_seq, stopped_by=self.stopped_by,
+            state=self.core.state.value, totals=totals, extra=self.core.report(self.boot_us),
+            events=tuple(events),
+            companion=CompanionCounts(
+                steps=c.steps, roll_commands=c.roll_commands,
+                speed_commands=c.speed_commands, altitude_commands=c.altitude_commands,
+                acks={f"{cmd}:{res}": n for (cmd, res), n in sorted(c.acks.items())},
+                dropped_before_engage=c.dropped_before_engage,
+                clock_backwards=c.clock_backwards,
+                invalid_telemetry=c.invalid_telemetry, ticks=self.ticks,
+                waiting_clock=c.waiting_clock, clock_held=c.clock_held,
+                answers_resent=self.answers_resent, frame_copies=self.frame_copies,
+                held_frames=self.held_frames,
+                test_drops=self.drops.report() if self.drops is not None else {}),
+            autopilot_link=AutopilotLinkResult(
+                frames_in=apc.frames_in, frames_out=apc.frames_out, rejected=apc.rejected,
+                rejects=ap.rejects_by_reason(), not_for_us=dict(ap.not_for_us),
+                send_errors=ap.sock.send_errors, signed=ap.codec.signing is not None,
+                kernel_drops=ap.sock.kernel_drops(), rcvbuf_bytes=ap.sock.rcvbuf_bytes,
+                # TCP, serial: connections made, and lost or refused
+                stream=StreamCounts(ap.sock.opens, ap.sock.failures) if ap.stream else None),
+            coordination_link=CoordinationLinkResult(
+                sent=nl.sent, received=nl.received, late=nl.late, overflow=nl.overflow,
+                rejected=nl.rejected, rejects=nl.rejects_by_reason(),
+                send_errors=nl.sock.send_errors,
+                address=(str(nl.local_address[0]), int(nl.local_address[1])),
+                signed=nl.codec.signing is not None, silenced=nl.silenced, lost=nl.lost,
+                duplicated=nl.duplicated, kernel_drops=nl.sock.kernel_drops(),
+                rcvbuf_bytes=nl.sock.rcvbuf_bytes, wire_lost=nl.wire_lost,
+                wire_duplicates=nl.wire_duplicates, resend_requests=nl.resend_requests,
+                resent=nl.resent, unrecovered=nl.unrecovered))
 
     def close(self) -> None:
         if self.status is not None:

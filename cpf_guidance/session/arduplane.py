@@ -76,8 +76,11 @@ from cpf_guidance.session.sitl import (
     _stop_children,
     add_companion_result,
     companion_results,
+    companions_entry,
+    late_coordination,
     network_totals,
     prepare_session,
+    read_companion_result,
 )
 
 __all__ = [
@@ -760,9 +763,8 @@ def build_team_log(mission: Mission, logs: Path, tracks: dict[int, Track], t0_un
             status = _status_at(srows, st_us, t_us, frame_us)
             log.add(aid, t_us / 1e6, truth, status,
                     a.altitude_m if status is not None else math.nan)
-        res = R.read_json(logs / f"companion_{aid}.json")
+        res = read_companion_result(logs, aid, missing)
         if res is None:
-            missing[f"companion_{aid}"] = "no result (process killed?)"
             continue
         # the companion's times are its autopilot's time_boot: to session time
         add_companion_result(log, aid, res, shift_s=shift_us / 1e6)
@@ -847,9 +849,8 @@ def _write_results(out: Path, mission: Mission, opts: ArduPlaneOptions,
                              "statustext": p.texts[-20:]} for aid, p in pilots.items()},
         "tlogs": sorted(p.name for p in (out / "tlogs").glob("*.tlog")),
         "missing": missing,
-        "companions": companions,
-        "late_coordination": sum(c["coordination_link"].get("late", 0)
-                                 for c in companions.values()),
+        "companions": companions_entry(companions),
+        "late_coordination": late_coordination(companions),
     }
     network = network_totals(companions)
     summary = summarize(log, model=f"arduplane-{opts.physics.value}", transport="udp",

@@ -41,7 +41,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -53,6 +53,12 @@ from cpf_guidance.errors import InputError
 from cpf_guidance.wire.udp import DatagramSocket, find_free_udp_ports
 from cpf_guidance.mission import Mission, parse_mission, standin_boot_us
 from cpf_guidance.results import RunOutcome
+from cpf_guidance.process_results import (
+    CompanionResult,
+    ResultError,
+    VehicleResult,
+    read_result,
+)
 from cpf_guidance.session.inprocess import clock_outcome
 from cpf_guidance.session.runfolder import TeamLog, summarize, write_run_folder
 from cpf_guidance.runtime import alive, spawn, stop
@@ -66,8 +72,12 @@ __all__ = [
     "build_team_log",
     "check_ports",
     "companion_results",
+    "companions_entry",
+    "late_coordination",
     "network_totals",
     "prepare_session",
+    "read_companion_result",
+    "read_vehicle_result",
     "run_session",
 ]
 
@@ -416,33 +426,59 @@ def _add_rejects(tot, prefix: str, by_reason: dict[str, int]) -> None:
             tot.messages_rejected += n
 
 
-def add_companion_result(log: TeamLog, aid: int, res: dict[str, Any],
+def add_companion_result(log: TeamLog, aid: int, res: CompanionResult,
                          shift_s: float | None = None) -> None:
-    """A companion's result file into aircraft ``aid``'s totals and events, with the rejects
+    """A companion's result into aircraft ``aid``'s totals and events, with the rejects
     of its two links (rejected on the wire, before the coordinator saw them). ``shift_s``
     moves its times (its autopilot's clock) to session time: the events and the autopilot
     lost/back instants; None when the two clocks are one."""
-    tot = R.totals_from_json(res["totals"])
-    extra = dict(res.get("extra", {}))
-    events = R.events_from_json(res["events"])
+    t = res.totals
+    tot = replace(t, rejected_by_reason=dict(t.rejected_by_reason), extra=dict(t.extra))
+    extra = dict(res.extra)
+    events = list(res.events)
     if shift_s is not None:
-        for k in ("autopilot_lost_s", "autopilot_back_s"):
-            extra[k] = [t + shift_s for t in extra.get(k, [])]
+        extra["autopilot_lost_s"] = [x + shift_s for x in res.autopilot_lost_s]
+        extra["autopilot_back_s"] = [x + shift_s for x in res.autopilot_back_s]
         events = [replace(e, t_s=e.t_s + shift_s) for e in events]
     tot.extra.update(extra)
     log.totals[aid] = tot
     log.events[aid] = events
-    _add_rejects(tot, "link_", res.get("coordination_link", {}).get("rejects", {}))
-    _add_rejects(tot, "autopilot_link_", res.get("autopilot_link", {}).get("rejects", {}))
+    _add_rejects(tot, "link_", res.coordination_link.rejects)
+    _add_rejects(tot, "autopilot_link_", res.autopilot_link.rejects)
 
 
-def build_team_log(mission: Mission, logs: Path) -> tuple[TeamLog, dict[str, Any]]:
-    """The TeamLog of a session from its processes' logs, and what was missing.
+def read_vehicle_result(logs: Path, missing: dict[str, Any]) -> VehicleResult | None:
+    """``vehicle.json`` of a session's logs; None if there is none, or (said in
+    ``missing["vehicle"]``) if it is not a vehicle result."""
+    try:
+        return read_result(logs / "vehicle.json", VehicleResult)
+    except ResultError as exc:
+        missing["vehicle"] = f"unreadable result: {exc}"
+        return None
+
+
+def read_companion_result(logs: Path, aid: int, missing: dict[str, Any]
+                          ) -> CompanionResult | None:
+    """``companion_<aid>.json`` of a session's logs; None, and why in
+    ``missing["companion_<aid>"]``, if there is none or it is not a companion result."""
+    try:
+        res = read_result(logs / f"companion_{aid}.json", CompanionResult)
+    except ResultError as exc:
+        missing[f"companion_{aid}"] = f"unreadable result: {exc}"
+        return None
+    if res is None:
+        missing[f"companion_{aid}"] = "no result (process killed?)"
+    return res
+
+
+def build_team_log(mission: Mission, logs: Path, vehicle: VehicleResult | None
+                   ) -> tuple[TeamLog, dict[str, Any]]:
+    """The TeamLog of a session from its processes' logs (``vehicle``: its vehicle.json),
+    and what was missing.
 
     Every reject of every process lands in the aircraft's totals (see the module)."""
     log = TeamLog(mission)
     missing: dict[str, Any] = {}
-    vres = R.read_json(logs / "vehicle.json") or {}
     for a in mission.aircraft:
         aid = a.id
         truth_path = logs / f"truth_{aid}.rec"
@@ -463,62 +499,74 @@ def build_team_log(mission: Mission, logs: Path) -> tuple[TeamLog, dict[str, Any
                 t_us = int(row[0])
                 truth = {c: float(v) for c, v in zip(cols, row[2:], strict=True)}
                 log.add(aid, seconds(t_us), truth, statuses.get(t_us), float(row[1]))
-        res = R.read_json(logs / f"companion_{aid}.json")
-        if res is None:
-            missing[f"companion_{aid}"] = "no result (process killed?)"
-        else:
-            if res.get("final") is False:  # the status it rewrites every few seconds
-                t_s = seconds(max(int(res.get("t_us", 0)) - standin_boot_us(mission, aid), 0))
+        res = read_companion_result(logs, aid, missing)
+        if res is not None:
+            if not res.final:  # the status it rewrites every few seconds
+                t_s = seconds(max(res.t_autopilot_us - standin_boot_us(mission, aid), 0))
                 missing[f"companion_{aid}"] = (f"no final result (process killed?): its last "
                                                f"status, from t = {t_s:.2f} s, is used")
             add_companion_result(log, aid, res)
-        _add_rejects(log.totals[aid], "vehicle_",
-                     vres.get("aircraft", {}).get(str(aid), {}).get("rejects", {}))
+        standin = vehicle.aircraft.get(aid) if vehicle is not None else None
+        if standin is not None:
+            _add_rejects(log.totals[aid], "vehicle_", standin.rejects)
     return log, missing
 
 
-def _kernel_drops(companions: dict[str, Any], vres: dict[str, Any]) -> int | None:
+def _kernel_drops(companions: Mapping[int, CompanionResult], vres: VehicleResult | None
+                  ) -> int | None:
     """Datagrams the kernel dropped on any socket of the session (full receive buffers);
     None if unknown. Zero means every datagram sent on loopback was received."""
-    counts = [c[link].get("kernel_drops") for c in companions.values()
-              for link in ("coordination_link", "autopilot_link")]
-    counts += [a.get("kernel_drops") for a in vres.get("aircraft", {}).values()]
+    counts = [n for c in companions.values()
+              for n in (c.coordination_link.kernel_drops, c.autopilot_link.kernel_drops)]
+    if vres is not None:
+        counts += [a.kernel_drops for a in vres.aircraft.values()]
     return None if not counts or any(n is None for n in counts) else sum(counts)
 
 
-def _recovery(companions: dict[str, Any], vres: dict[str, Any]) -> dict[str, Any]:
+def _recovery(companions: Mapping[int, CompanionResult], vres: VehicleResult | None
+              ) -> dict[str, Any]:
     """What the lockstep recovery did (cpf_guidance/wire/lockstep.py, "Recovery"): frame
     datagrams sent again by the stand-ins, coordination messages sent again on request,
     those given up on, and what the test hook lost (none outside tests)."""
-    links = [c["coordination_link"] for c in companions.values()]
-    drops = dict(vres.get("test_drops", {}))
+    links = [c.coordination_link for c in companions.values()]
+    drops = dict(vres.test_drops) if vres is not None else {}
     for c in companions.values():
-        drops.update(c["companion"].get("test_drops", {}))
-    return {"retransmissions": sum(a.get("retransmissions", 0)
-                                   for a in vres.get("aircraft", {}).values()),
-            "coordination_resent": sum(c.get("resent", 0) for c in links),
-            "coordination_unrecovered": sum(c.get("unrecovered", 0) for c in links),
+        drops.update(c.companion.test_drops)
+    standins = vres.aircraft.values() if vres is not None else ()
+    return {"retransmissions": sum(a.retransmissions for a in standins),
+            "coordination_resent": sum(c.resent for c in links),
+            "coordination_unrecovered": sum(c.unrecovered for c in links),
             "test_drops": dict(sorted(drops.items()))}
 
 
-def companion_results(mission: Mission, logs: Path) -> dict[str, Any]:
-    """aircraft id (str) → what its companion reported at its end (companion_<id>.json):
-    how it stopped, its state, its counters and its two links' counters."""
+def companion_results(mission: Mission, logs: Path) -> dict[int, CompanionResult]:
+    """aircraft id → what its companion reported at its end (companion_<id>.json); an
+    aircraft without a readable one is left out (:func:`read_companion_result` says why)."""
     out = {}
     for a in mission.aircraft:
-        r = R.read_json(logs / f"companion_{a.id}.json")
+        r = read_companion_result(logs, a.id, {})
         if r is not None:
-            out[str(a.id)] = {k: r[k] for k in ("stopped_by", "state", "companion",
-                                                 "autopilot_link", "coordination_link")}
+            out[a.id] = r
     return out
 
 
-def network_totals(companions: dict[str, Any]) -> dict[str, int]:
+def companions_entry(companions: Mapping[int, CompanionResult]) -> dict[str, Any]:
+    """``summary.json``'s ``session.companions``: each one's
+    :meth:`~cpf_guidance.process_results.CompanionResult.session_entry` by aircraft id."""
+    return {str(aid): c.session_entry() for aid, c in companions.items()}
+
+
+def late_coordination(companions: Mapping[int, CompanionResult]) -> int:
+    """Coordination messages that arrived after the step they were meant for."""
+    return sum(c.coordination_link.late for c in companions.values())
+
+
+def network_totals(companions: Mapping[int, CompanionResult]) -> dict[str, int]:
     """Coordination messages sent, lost (silenced ones counted as both) and duplicated."""
-    links = [c["coordination_link"] for c in companions.values()]
-    return {"sent": sum(c.get("sent", 0) + c.get("silenced", 0) for c in links),
-            "lost": sum(c.get("lost", 0) + c.get("silenced", 0) for c in links),
-            "duplicated": sum(c.get("duplicated", 0) for c in links)}
+    links = [c.coordination_link for c in companions.values()]
+    return {"sent": sum(c.sent + c.silenced for c in links),
+            "lost": sum(c.lost + c.silenced for c in links),
+            "duplicated": sum(c.duplicated for c in links)}
 
 
 def _write_results(out: Path, mission: Mission, model: str, opts: SessionOptions,
@@ -526,37 +574,38 @@ def _write_results(out: Path, mission: Mission, model: str, opts: SessionOptions
                    codes: dict[str, int], killed: dict[str, float]) -> dict[str, Any]:
 
     logs = out / "logs"
-    log, missing = build_team_log(mission, logs)
-    vres = R.read_json(logs / "vehicle.json") or {}
-    reported = RunOutcome.of(vres)
+    vmissing: dict[str, Any] = {}
+    vres = read_vehicle_result(logs, vmissing)
+    log, missing = build_team_log(mission, logs, vres)
+    missing.update(vmissing)
+    reported = vres.outcome if vres is not None else None
     if outcome is RunOutcome.COMPLETED and reported not in (None, RunOutcome.COMPLETED):
         outcome = reported
-    if not reason:
-        reason = vres.get("reason", "")
+    if not reason and vres is not None:
+        reason = vres.reason
     if outcome is RunOutcome.COMPLETED:
         outcome, reason = clock_outcome(log)
     companions = companion_results(mission, logs)
-    loop = float(vres.get("loop_wall_s", 0.0))
-    frames = int(vres.get("frames", 0))
+    loop = vres.loop_wall_s if vres is not None else 0.0
+    frames = vres.frames if vres is not None else 0
     sim_s = frames * mission.frame_us / 1e6
     session = {
         "lockstep": not opts.realtime,
         "loop_wall_s": loop,
         "loop_real_time_factor": sim_s / loop if loop > 0 else math.nan,
         "frames": frames,
-        "phases_s": vres.get("phases_s", {}),
+        "phases_s": dict(vres.phases_s) if vres is not None else {},
         "exit_codes": codes,
         "ports": {str(a.id): {"autopilot": a.link.autopilot_port,
                               "coordination": a.link.coordination_port}
                   for a in mission.aircraft},
         "tlogs": sorted(p.name for p in (out / "tlogs").glob("*.tlog")),
         "missing": missing,
-        "vehicle": vres.get("aircraft", {}),
-        "companions": companions,
-        "late_coordination": sum(c["coordination_link"].get("late", 0)
-                                 for c in companions.values()),
+        "vehicle": vres.to_json()["aircraft"] if vres is not None else {},
+        "companions": companions_entry(companions),
+        "late_coordination": late_coordination(companions),
         "killed": {k.removeprefix("companion_"): t for k, t in killed.items()},
-        "signed": {"coordination": all(c["coordination_link"].get("signed", False)
+        "signed": {"coordination": all(c.coordination_link.signed
                                        for c in companions.values()),
                    "autopilot_link": mission.security.sign_autopilot_link},
         "kernel_drops": _kernel_drops(companions, vres),

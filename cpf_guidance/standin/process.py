@@ -88,6 +88,7 @@ from cpf_guidance.wire.udp import (
 )
 from cpf_guidance.mission import Mission
 from cpf_guidance.results import RunOutcome
+from cpf_guidance.process_results import StandInLinkResult, VehicleResult
 from cpf_guidance.records import RecordWriter, write_json
 from cpf_guidance.runtime import JsonLines, ParentWatch, StopSignals
 from cpf_guidance.wire.signing import read_key, signing_config
@@ -594,37 +595,34 @@ class VehicleProcess:
             self.loop_wall_s = time.perf_counter() - wall0
 
     # ------------------------------------------------------------------ results
-    def result(self) -> dict:
-        out = {
-            "outcome": self.outcome.value, "reason": self.reason, "model": self.opts.model,
-            "lockstep": self.opts.lockstep, "frames": self.world.frames_done,
-            "frames_planned": self.n_frames, "frame_us": self.frame_us,
-            "loop_wall_s": self.loop_wall_s, "overruns": self.overruns, "aircraft": {},
-            "phases_s": dict(zip(PHASES, self.phases_s)),
-            "test_drops": self.drops.report() if self.drops is not None else {},
-        }
+    def result(self) -> VehicleResult:
+        aircraft = {}
         for h in self.hosted.values():
             c = h.standin.endpoint.counters
-            out["aircraft"][str(h.aid)] = {
-                "port": h.sock.local_address[1],
-                "mode": h.standin.mode.name,
-                "mirrors": [list(a) for a in h.mirrors],
-                "attitude_targets": c.attitude_targets,
-                "ignored_outside_guided": c.ignored_outside_guided,
-                "commands": {f"{cmd}:{int(res)}": n for (cmd, res), n in sorted(c.commands.items())},
-                "ignored_sender": dict(c.ignored_sender), "unhandled": dict(c.unhandled),
-                "from_others": dict(h.from_others), "start_retries": h.start_retries,
-                "stale_acks": h.stale_acks, "retransmissions": h.retransmissions,
-                "duplicate_answers": h.duplicate_answers,
-                "link_rejects": h.codec.counters.rejects_by_reason(),
-                "rejects": h.rejects_by_reason(), "wrong_address": h.wrong_address,
-                "dropped_by_faults": self.world.dropped_by_faults(h.aid), "ticks": h.ticks,
-                "killed_at_s": None if (k := self.world.killed_at_us(h.aid)) is None
-                else seconds(k),
-                "signed": h.codec.signing is not None,
-                "kernel_drops": h.sock.kernel_drops(), "rcvbuf_bytes": h.sock.rcvbuf_bytes,
-            }
-        return out
+            killed_us = self.world.killed_at_us(h.aid)
+            aircraft[h.aid] = StandInLinkResult(
+                port=h.sock.local_address[1], mode=h.standin.mode.name,
+                mirrors=tuple((str(a[0]), int(a[1])) for a in h.mirrors),
+                attitude_targets=c.attitude_targets,
+                ignored_outside_guided=c.ignored_outside_guided,
+                commands={f"{cmd}:{int(res)}": n for (cmd, res), n in sorted(c.commands.items())},
+                ignored_sender=dict(c.ignored_sender), unhandled=dict(c.unhandled),
+                from_others=dict(h.from_others), start_retries=h.start_retries,
+                stale_acks=h.stale_acks, retransmissions=h.retransmissions,
+                duplicate_answers=h.duplicate_answers,
+                link_rejects=h.codec.counters.rejects_by_reason(),
+                rejects=h.rejects_by_reason(), wrong_address=h.wrong_address,
+                dropped_by_faults=self.world.dropped_by_faults(h.aid), ticks=h.ticks,
+                killed_at_s=None if killed_us is None else seconds(killed_us),
+                signed=h.codec.signing is not None,
+                kernel_drops=h.sock.kernel_drops(), rcvbuf_bytes=h.sock.rcvbuf_bytes)
+        return VehicleResult(
+            outcome=self.outcome, reason=self.reason, model=self.opts.model,
+            lockstep=self.opts.lockstep, frames=self.world.frames_done,
+            frames_planned=self.n_frames, frame_us=self.frame_us,
+            loop_wall_s=self.loop_wall_s, overruns=self.overruns, aircraft=aircraft,
+            phases_s=dict(zip(PHASES, self.phases_s)),
+            test_drops=self.drops.report() if self.drops is not None else {})
 
     def close(self) -> None:
         for r in self.truth_rec.values():
@@ -653,7 +651,7 @@ def run_vehicle(opts: VehicleOptions) -> int:
             world.run_realtime(signals, report)
     finally:
         if opts.log_dir is not None:
-            write_json(opts.log_dir / "vehicle.json", world.result())
+            write_json(opts.log_dir / "vehicle.json", world.result().to_json())
         world.close()
     if report is not None:
         report.now(done=world.outcome.value, frames=world.world.frames_done)
