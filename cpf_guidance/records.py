@@ -36,6 +36,7 @@ __all__ = [
     "RecordWriter",
     "events_from_json",
     "events_to_json",
+    "read_json",
     "read_records",
     "status_from_row",
     "status_row",
@@ -120,6 +121,13 @@ def write_json(path: str | os.PathLike[str], data: dict[str, Any]) -> None:
     tmp = p.with_suffix(p.suffix + ".tmp")
     tmp.write_text(json.dumps(data, indent=1, default=_default) + "\n")
     os.replace(tmp, p)
+
+
+def read_json(path: str | os.PathLike[str]) -> dict[str, Any] | None:
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
 
 
 def _default(x: Any) -> Any:
