@@ -35,9 +35,9 @@ from functools import cache
 from pathlib import Path
 from typing import Any, TypeVar
 
+from cpf_guidance.core.coordination import EventRecord
 from cpf_guidance.records import events_from_json, events_to_json
 from cpf_guidance.results import AircraftTotals, RunOutcome
-from cpf_guidance.core.coordination import EventRecord
 
 __all__ = [
     "AutopilotLinkResult",
@@ -51,7 +51,7 @@ __all__ = [
     "read_result",
 ]
 
-R = TypeVar("R")
+T = TypeVar("T")
 
 
 class ResultError(ValueError):
@@ -93,7 +93,7 @@ def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
-def _from_fields(cls: type[R], d: Any, path: str) -> R:
+def _from_fields(cls: type[T], d: Any, path: str) -> T:
     """A dataclass from its JSON object: every field must be there."""
     if not isinstance(d, dict):
         raise _fail(path, "an object", d)
@@ -181,13 +181,13 @@ class _Json:
         return _to_json(self)
 
     @classmethod
-    def from_json(cls: type[R], d: Any) -> R:
+    def from_json(cls: type[T], d: Any) -> T:
         """The result from its JSON object; a :class:`ResultError` naming the first field
         missing or of the wrong type."""
         return _from_fields(cls, d, "")
 
 
-def read_result(path: str | os.PathLike[str], cls: type[R]) -> R | None:
+def read_result(path: str | os.PathLike[str], cls: type[T]) -> T | None:
     """The result in the file ``path``; None if there is no such file; a
     :class:`ResultError` naming the file (and the field) if it is not such a result."""
     p = Path(path)

@@ -27,7 +27,15 @@ from cpf_guidance.process_results import (
 )
 from cpf_guidance.records import write_json
 from cpf_guidance.results import AircraftTotals, RunOutcome
-from cpf_guidance.session.sitl import assign_ports, build_team_log
+from cpf_guidance.session.runfolder import TeamLog
+from cpf_guidance.session.sitl import (
+    add_companion_result,
+    assign_ports,
+    build_team_log,
+    companions_entry,
+    late_coordination,
+    network_totals,
+)
 from cpf_guidance.standin.process import VehicleOptions, VehicleProcess
 
 
@@ -203,3 +211,23 @@ def test_the_session_names_a_garbled_companion_result_and_goes_on(tmp_path):
     # its links' rejects are counted in its totals, under their prefixes
     assert log.totals[b].rejected_by_reason == {"too_old": 1, "autopilot_link_wrong_address": 1}
     assert log.totals[b].extra["autopilot_lost_s"] == [2.0]
+
+
+def test_a_companion_on_another_clock_is_moved_to_session_time():
+    """The ArduPlane session's companions stamp their autopilot's time_boot: their events
+    and autopilot lost/back instants move by the shift, their counters do not, and the
+    result they came from is left as it was."""
+    m = load_mission("mission_configs/default.yaml")
+    aid = m.ids[0]
+    res = _companion(aircraft=aid)
+    log = TeamLog(m)
+    add_companion_result(log, aid, res, shift_s=10.5)
+    assert [e.t_s for e in log.events[aid]] == [10.5, 12.6]
+    assert log.totals[aid].extra["autopilot_lost_s"] == [12.5]
+    assert log.totals[aid].extra["autopilot_back_s"] == [14.75]
+    assert res.autopilot_lost_s == (2.0,) and res.totals.rejected_by_reason == {"too_old": 1}
+    both = {aid: res, m.ids[1]: _companion(aircraft=m.ids[1])}
+    assert network_totals(both) == {"sent": 22, "lost": 6, "duplicated": 0}
+    assert late_coordination(both) == 2
+    assert companions_entry(both)[str(aid)]["coordination_link"]["address"] == [
+        "127.0.0.1", 40001]
