@@ -43,9 +43,11 @@ __all__ = [
     "AutopilotLinkResult",
     "CompanionCounts",
     "CompanionResult",
+    "CompanionStop",
     "CoordinationLinkResult",
     "ResultError",
     "StandInLinkResult",
+    "StopCause",
     "StreamCounts",
     "VehicleResult",
     "read_result",
@@ -341,6 +343,39 @@ class CoordinationLinkResult(_Json):
     unrecovered: int
 
 
+class StopCause(enum.Enum):
+    """Why ``cpf companion`` stopped."""
+
+    RUNNING = ""  # it has not (a status written while it runs)
+    SIGNAL = "signal"  # SIGINT or SIGTERM
+    PARENT_DIED = "parent_died"  # the process that started it exited (--exit-with-parent)
+    LOCKSTEP_MISMATCH = "lockstep_mismatch"  # its stand-in's lockstep setting is not its own
+
+
+@dataclass(frozen=True)
+class CompanionStop:
+    """Why a companion stopped, and for :attr:`StopCause.SIGNAL` which signal; written as
+    one string: ``""``, ``"signal 15"``, ``"parent_died"``, ``"lockstep_mismatch"``."""
+
+    cause: StopCause
+    signum: int | None = None
+
+    def __str__(self) -> str:
+        if self.cause is StopCause.SIGNAL:
+            return f"signal {self.signum}"
+        return self.cause.value
+
+    @classmethod
+    def parse(cls, text: str) -> CompanionStop:
+        """The stop a string written by :meth:`__str__` names; ValueError if none."""
+        if not isinstance(text, str):
+            raise ValueError(f"expected a string, got {text!r}")
+        head, _, num = text.partition(" ")
+        if head == StopCause.SIGNAL.value and num.isdigit():
+            return cls(StopCause.SIGNAL, int(num))
+        return cls(StopCause(text))
+
+
 def _lost_back(extra: Mapping[str, Any], key: str) -> tuple[float, ...]:
     times = extra.get(key, [])
     if not isinstance(times, list) or not all(
@@ -354,8 +389,7 @@ class CompanionResult(_Json):
     """What ``cpf companion`` writes (``companion_<id>.json``): while it runs a status
     (``final`` false, rewritten as ``status_seq`` grows), at its end its result.
 
-    ``t_autopilot_us`` is the last autopilot time it saw; ``stopped_by`` why it stopped
-    (``""``: it has not; ``"signal N"``, ``"parent_died"``, ``"lockstep_mismatch"``);
+    ``t_autopilot_us`` is the last autopilot time it saw; ``stopped_by`` why it stopped;
     ``state`` its engagement state's value; ``totals`` and ``events`` its agent's, in
     session time; ``extra`` the per-aircraft summary entries its core reports (the same on
     both roads: ``autopilot_lost_s``, ``autopilot_back_s`` in session seconds, ...)."""
@@ -364,7 +398,7 @@ class CompanionResult(_Json):
     t_autopilot_us: int
     final: bool
     status_seq: int
-    stopped_by: str
+    stopped_by: CompanionStop = field(metadata={"codec": (str, CompanionStop.parse)})
     state: str
     totals: AircraftTotals
     extra: dict[str, Any]
@@ -391,7 +425,7 @@ class CompanionResult(_Json):
     def session_entry(self) -> dict[str, Any]:
         """Its entry in ``summary.json``'s ``session.companions``: how it stopped, its
         state, its counters and its two links' counters."""
-        return {"stopped_by": self.stopped_by, "state": self.state,
+        return {"stopped_by": str(self.stopped_by), "state": self.state,
                 "companion": self.companion.to_json(),
                 "autopilot_link": self.autopilot_link.to_json(),
                 "coordination_link": self.coordination_link.to_json()}

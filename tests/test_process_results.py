@@ -18,9 +18,11 @@ from cpf_guidance.process_results import (
     AutopilotLinkResult,
     CompanionCounts,
     CompanionResult,
+    CompanionStop,
     CoordinationLinkResult,
     ResultError,
     StandInLinkResult,
+    StopCause,
     StreamCounts,
     VehicleResult,
     read_result,
@@ -64,7 +66,7 @@ def _vehicle() -> VehicleResult:
 def _companion(**kw) -> CompanionResult:
     base = dict(
         aircraft=2, t_autopilot_us=7_300_000, final=True, status_seq=4,
-        stopped_by="signal 15", state="engaged",
+        stopped_by=CompanionStop(StopCause.SIGNAL, 15), state="engaged",
         totals=AircraftTotals(events=3, refreshes=1, messages_sent=9, messages_received=8,
                               messages_rejected=1, rejected_by_reason={"too_old": 1},
                               exchanges=2, roll_saturated_s=0.1, airspeed_saturated_s=0.0,
@@ -117,6 +119,8 @@ def test_the_files_keep_their_shape():
     assert c["events"][1] == [2.1, int(MessageKind.REFRESH), math.pi, -0.25, 3.5]
     assert c["totals"]["dropped"] == [[1.5, 3, "out_of_bounds"]]
     assert c["autopilot_link"]["stream"] == {"opens": 2, "failures": 1}
+    assert c["stopped_by"] == "signal 15" and _companion().session_entry()["stopped_by"] == (
+        "signal 15")
     assert set(_companion().session_entry()) == {
         "stopped_by", "state", "companion", "autopilot_link", "coordination_link"}
 
@@ -161,6 +165,7 @@ def _garble(d: dict, path: str, value) -> dict:
     (CompanionResult, _companion, "coordination_link.late", KeyError,
      "coordination_link.late: missing"),
     (CompanionResult, _companion, "final", 1, "final: expected true or false"),
+    (CompanionResult, _companion, "stopped_by", "tired", "stopped_by: unreadable"),
     (CompanionResult, _companion, "autopilot_link.stream.opens", None,
      "autopilot_link.stream.opens: expected an integer, got None"),
     (CompanionResult, _companion, "events", [[0.0, 1, 1.0]], "events: unreadable"),

@@ -111,7 +111,9 @@ from cpf_guidance.process_results import (
     AutopilotLinkResult,
     CompanionCounts,
     CompanionResult,
+    CompanionStop,
     CoordinationLinkResult,
+    StopCause,
     StreamCounts,
 )
 from cpf_guidance.records import STATUS_COLUMNS, RecordWriter, status_row, write_json
@@ -357,7 +359,7 @@ class CompanionProcess:
         self._status_seq = 0
         self._next_status = 0.0  # monotonic time of the next status file write
         self.next_heartbeat_us = 0
-        self.stopped_by = ""
+        self.stopped_by = CompanionStop(StopCause.RUNNING)
         self._streaming = False  # telemetry has arrived since the last (re)start
         self._startup_wall: float | None = None
         self._last_gpi_wall: float | None = None
@@ -632,12 +634,12 @@ class CompanionProcess:
             if signals.stopped:
                 break
             if parent.orphaned():
-                self.stopped_by = "parent_died"
+                self.stopped_by = CompanionStop(StopCause.PARENT_DIED)
                 log.info("aircraft %d: the process that started it exited "
                          "(--exit-with-parent): stopping", self.aid)
                 break
             if self.mismatch is not None:
-                self.stopped_by = "lockstep_mismatch"
+                self.stopped_by = CompanionStop(StopCause.LOCKSTEP_MISMATCH)
                 log.error("aircraft %d: lockstep mismatch: the autopilot stand-in runs %s, "
                           "this companion %s: %s", self.aid,
                           "in lockstep" if self.mismatch else "in real time",
@@ -655,7 +657,7 @@ class CompanionProcess:
             if self._held is not None:
                 self._take_held(time.monotonic())
         if signals.signum is not None:
-            self.stopped_by = f"signal {signals.signum}"
+            self.stopped_by = CompanionStop(StopCause.SIGNAL, int(signals.signum))
 
     # ------------------------------------------------------------------ results
     def result(self, final: bool = True) -> CompanionResult:
@@ -728,4 +730,4 @@ def run_companion(opts: CompanionOptions) -> int:
     finally:
         proc.write_status(final=True)
         proc.close()
-    return 2 if proc.stopped_by == "lockstep_mismatch" else 0
+    return 2 if proc.stopped_by.cause is StopCause.LOCKSTEP_MISMATCH else 0
