@@ -27,6 +27,7 @@ import textwrap
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from cpf_guidance.campaign.execute import RunStatus
 from cpf_guidance.campaign.expand import CampaignPlan
 from cpf_guidance.campaign.results import FIGURES
 
@@ -359,7 +360,7 @@ def draw_report(plan: CampaignPlan, out: str | Path, df: pd.DataFrame) -> list[P
     rep.mkdir(parents=True, exist_ok=True)
     for old in rep.glob("*.png"):  # a plot of a parameter no longer varied must not linger
         old.unlink()
-    ok = df[df["status"] == "completed"]
+    ok = df[df["status"] == RunStatus.COMPLETED.value]
     written: list[Path] = []
     if not ok.empty:
         panel = _mode_column(plan, ok)
@@ -405,8 +406,8 @@ def write_readme(plan: CampaignPlan, out: Path, df: pd.DataFrame, plots: list[st
         lines += [spec.description.strip(), ""]
     models = ", ".join(sorted({r.model for r in plan.runs}))
     lines += [f"- base mission: `{plan.campaign.mission_path.name}`; model: {models}",
-              f"- runs: {len(df)} — " + ", ".join(f"{counts.get(s, 0)} {s}" for s in
-                                                  ("completed", "failed", "error", "pending")),
+              f"- runs: {len(df)} — " + ", ".join(f"{counts.get(s.value, 0)} {s.value}"
+                                                  for s in RunStatus),
               "- table: `results.parquet` (and `results.csv`), one row per run"]
     if plan.duplicates:
         lines.append(f"- {plan.duplicates} duplicate run(s) dropped (same parameters as another)")
@@ -422,7 +423,7 @@ def write_readme(plan: CampaignPlan, out: Path, df: pd.DataFrame, plots: list[st
             vals = f"{spec.random.samples} draws: " + (
                 d.model_dump_json(exclude_none=True) if d else "")
         lines.append(f"- `{n}` ({src}): {vals}")
-    ok = df[df["status"] == "completed"]
+    ok = df[df["status"] == RunStatus.COMPLETED.value]
     cols = _groups(plan, ok) if not ok.empty else []
     metrics = ["converged", "aircraft_spread_m", "aircraft_settle_time_s",
                "along_track_rms_max_m", "cross_track_rms_max_m", "theta_spread_m",

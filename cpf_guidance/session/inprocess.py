@@ -20,6 +20,7 @@ from cpf_guidance.core.agent import Agent
 from cpf_guidance.core.types import seconds
 from cpf_guidance.mission.faults import FaultTimeline, network_faults
 from cpf_guidance.mission import Mission, MissionError, Problem, build_agent_params
+from cpf_guidance.vehicles.base import TrimError
 from cpf_guidance.vehicles.teams import VEHICLE_FACTORIES
 from cpf_guidance.results import RunOutcome, agent_totals
 from cpf_guidance.session.runfolder import TeamLog, summarize, write_run_folder
@@ -57,9 +58,7 @@ def run_inprocess(mission: Mission, model: str | None = None, out: Path | None =
     log = TeamLog(mission)
     try:
         vehicles = VEHICLE_FACTORIES[model](mission)
-    except Exception as exc:  # a failed trim names the aircraft; the run folder says so
-        if type(exc).__name__ != "TrimError":
-            raise
+    except TrimError as exc:  # a failed trim names the aircraft; the run folder says so
         summary = summarize(log, model=model, transport="inproc",
                             wall_s=time.perf_counter() - wall0,
                             outcome=RunOutcome.TRIM_FAILED, reason=str(exc))

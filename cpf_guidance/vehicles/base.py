@@ -34,7 +34,7 @@ from typing import Protocol, runtime_checkable
 from cpf_guidance.core.types import AutopilotCommand, VehicleEstimate
 from cpf_guidance.wire.telemetry import TelemetryInput
 
-__all__ = ["Vehicle", "VehicleOutcome", "TRUTH_KEYS"]
+__all__ = ["Vehicle", "VehicleOutcome", "TRUTH_KEYS", "TrimError"]
 
 #: The truth columns every vehicle reports (a vehicle may add its own after them).
 TRUTH_KEYS = ("north_m", "east_m", "alt_m", "course_rad", "groundspeed_mps", "airspeed_mps",
@@ -73,3 +73,27 @@ class Vehicle(Protocol):
     def outcome(self) -> VehicleOutcome | None: ...
 
     def outcome_detail(self) -> str: ...
+
+
+class TrimError(RuntimeError):
+    """The trim into level flight at the start state failed.
+
+    Attributes
+    ----------
+    airframe : the airframe's name.
+    detail : what failed, without the names.
+    aircraft_id : the mission's aircraft id, when a team runner knows it (then the message
+        starts with "aircraft N").
+    """
+
+    def __init__(self, airframe: str, message: str, aircraft_id: int | None = None) -> None:
+        who = f"airframe '{airframe}'" if aircraft_id is None else \
+            f"aircraft {aircraft_id} (airframe '{airframe}')"
+        super().__init__(f"{who}: {message}")
+        self.airframe = airframe
+        self.detail = message
+        self.aircraft_id = aircraft_id
+
+    def for_aircraft(self, aircraft_id: int) -> TrimError:
+        """The same failure, naming the mission's aircraft as well."""
+        return TrimError(self.airframe, self.detail, aircraft_id)

@@ -33,6 +33,7 @@ import numpy as np
 from cpf_guidance.core.types import course_over_ground_rad
 from cpf_guidance.resources import aircraft_root
 from cpf_guidance.mission.airframes import AirframeSpec, InnerLoopGains, ModelSource
+from cpf_guidance.vehicles.base import TrimError
 from cpf_guidance.core.geodesy import GeodeticOrigin, LocalTangentPlane, StartState
 
 __all__ = [
@@ -53,30 +54,6 @@ INNER_LOOPS_SYSTEM = "cpf_inner_loops"  # aircraft/systems/cpf_inner_loops.xml
 
 FT = 0.3048  # m per ft
 _TRIM_THROTTLE_GUESS = 0.5
-
-
-class TrimError(RuntimeError):
-    """The trim into level flight at the start state failed.
-
-    Attributes
-    ----------
-    airframe : the airframe's name.
-    detail : what failed, without the names.
-    aircraft_id : the mission's aircraft id, when a team runner knows it (then the message
-        starts with "aircraft N").
-    """
-
-    def __init__(self, airframe: str, message: str, aircraft_id: int | None = None) -> None:
-        who = f"airframe '{airframe}'" if aircraft_id is None else \
-            f"aircraft {aircraft_id} (airframe '{airframe}')"
-        super().__init__(f"{who}: {message}")
-        self.airframe = airframe
-        self.detail = message
-        self.aircraft_id = aircraft_id
-
-    def for_aircraft(self, aircraft_id: int) -> TrimError:
-        """The same failure, naming the mission's aircraft as well."""
-        return TrimError(self.airframe, self.detail, aircraft_id)
 
 
 class ModelLoadError(RuntimeError):
