@@ -1,7 +1,6 @@
 """The in-memory coordination network: frame hand-off, order, seeded faults."""
 
 import numpy as np
-import pytest
 
 from cpf_guidance.mission.faults import LinkFaults
 from cpf_guidance.session.bus import InMemoryBus

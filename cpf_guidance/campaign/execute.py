@@ -44,6 +44,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cpf_guidance.campaign.expand import RUN_FORMAT, CampaignPlan, RunSpec
+from cpf_guidance.records import read_json
 from cpf_guidance.results import RunOutcome
 from cpf_guidance.mission import parse_mission
 from cpf_guidance.session.inprocess import run_inprocess
@@ -216,18 +217,11 @@ def commit_run(out: Path, run: RunSpec, result: dict[str, Any]) -> RunStatus:
     return RunStatus(failure["status"]) if failure else RunStatus.COMPLETED
 
 
-def _read_json(p: Path) -> Any:
-    try:
-        return json.loads(p.read_text())
-    except (OSError, ValueError):
-        return None
-
-
 def read_run(folder: Path) -> RunState:
     """The state of one run folder (``pending`` when it is absent or unreadable)."""
-    summary = _read_json(folder / "summary.json")
-    failure = _read_json(folder / "failed.json")
-    info = _read_json(folder / "run.json")
+    summary = read_json(folder / "summary.json")
+    failure = read_json(folder / "failed.json")
+    info = read_json(folder / "run.json")
     if isinstance(summary, dict):
         status = (RunStatus.COMPLETED if RunOutcome.of(summary) is RunOutcome.COMPLETED
                   else RunStatus.FAILED)

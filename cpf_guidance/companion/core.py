@@ -66,6 +66,7 @@ from cpf_guidance.core.agent import Agent, AgentStatus
 from cpf_guidance.core.atmosphere import eas2tas_isa
 from cpf_guidance.core.types import CoordMessage, Outbound, replaced, seconds
 from cpf_guidance.wire import cpfmav
+from cpf_guidance.wire.arduplane import PlaneMode
 from cpf_guidance.wire.codec import (
     guided_change_altitude, guided_change_speed, set_attitude_target_roll, set_message_interval,
     telemetry_from_mavlink,
@@ -76,9 +77,8 @@ from cpf_guidance.wire.telemetry import (
 )
 
 __all__ = ["EngageState", "CompanionConfig", "CompanionStep", "CompanionCore",
-           "AUTOPILOT_TIMEOUT_US", "GUIDED_MODE", "ONBOARD_COMPONENT_ID"]
+           "AUTOPILOT_TIMEOUT_US", "ONBOARD_COMPONENT_ID"]
 
-GUIDED_MODE = 15  # ArduPlane custom_mode
 EAS2TAS_FRESH_MS = 5000  # how long a reported EAS2TAS is used (autopilot ms)
 EAS2TAS_RANGE = (0.5, 5.0)  # a reported EAS2TAS outside this is refused (and counted)
 ONBOARD_COMPONENT_ID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
@@ -246,7 +246,8 @@ class CompanionCore:
     def on_autopilot(self, msg: cpfmav.MAVLink_message) -> bool:
         """Take one message from the autopilot (others' system ids are the caller's to drop);
         False if it was dropped: a GLOBAL_POSITION_INT older than the last step's on the
-        autopilot clock (counted as ``clock_backwards`` on either clock)."""
+        autopilot clock (counted as ``clock_backwards`` on either clock), or a GCS's
+        HEARTBEAT (a ground station is not the autopilot)."""
         mid = msg.get_msgId()
         if mid == cpfmav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
             last = self._last_step_ms
@@ -257,7 +258,7 @@ class CompanionCore:
             self._heard_us = int(msg.time_boot_ms) * 1000
         if mid == cpfmav.MAVLINK_MSG_ID_HEARTBEAT:
             if msg.type == cpfmav.MAV_TYPE_GCS:
-                return
+                return False
             self._mode = int(msg.custom_mode)
             return True
         if mid == cpfmav.MAVLINK_MSG_ID_COMMAND_ACK:
@@ -393,7 +394,7 @@ class CompanionCore:
             self._held_news = []
         t_s = t_us / 1_000_000
         self.counters.steps += 1
-        guided = self._mode == GUIDED_MODE
+        guided = self._mode == PlaneMode.GUIDED
         to_ap: list[cpfmav.MAVLink_message] = []
         out: list[Outbound] = []
         if self.state is EngageState.AUTOPILOT_LOST:

@@ -15,14 +15,13 @@ Layout of a run folder::
 from __future__ import annotations
 
 import csv
-import enum
 import io
 import json
 import math
 import tempfile
 from array import array
 from collections import abc
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any, Iterable, Iterator, Mapping
 

@@ -230,11 +230,6 @@ class ModeLogic:
         self.enter(mode, initial_state, initial_state.t_us)
         self._airspeed_target_mps = params.airspeed_cruise_mps
 
-    @property
-    def airspeed_target_mps(self) -> float:
-        """The airspeed target of the last demand, EAS (m/s)."""
-        return self._airspeed_target_mps
-
     # -- mode changes ----------------------------------------------------------------------
     def set_mode(self, mode: int, state: TelemetryInput, t_us: int) -> bool:
         """Switch to mode number ``mode`` (True if it is a fixed-wing mode); the current

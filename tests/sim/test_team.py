@@ -215,7 +215,7 @@ def test_a_full_size_c172p_team_flies_with_the_same_inner_loops():
     """mission_configs/c172p_team.yaml, 60 s: JSBSim's c172p behind the project's inner-loop
     system; no crash, the formation closes from 300 m to under 30 m of θ spread, and the
     airspeed commands stay inside the c172p's 33-58 m/s."""
-    from cpf_guidance.mission import load_mission, mission_with
+    from cpf_guidance.mission import load_mission
     from cpf_guidance.session.inprocess import run_inprocess
     import numpy as np
     m = load_mission("mission_configs/c172p_team.yaml", ["session.duration_s=60"])
