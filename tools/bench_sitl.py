@@ -36,7 +36,7 @@ Columns are real-time factors (simulated s per wall s) and the cost ratio SITL /
 parallel offsets (ids 1..N, a ring topology beyond 3). Default base: the shipped default
 mission (JSBSim), else ``mission_configs/paper_fig3.yaml`` at 20 Hz with unicycles::
 
-    python tools/bench_sitl.py [--mission M.yaml] [--duration 60] [--repeat 3]
+    python tools/bench_sitl.py [--mission M.yaml] [--duration 60] [--repeat 3] [--only FIG ...]
                                [--set KEY=VALUE ...]
     python tools/bench_sitl.py --rtf [--model unicycle|jsbsim] [--sizes 3 10] ...
 """
@@ -262,22 +262,31 @@ def targets(args) -> int:
         # the floor is a minimum: the best of three (noise only ever adds time)
         floor3, floor3_50, floor10 = (min(run_bare(m) for _ in range(3))
                                       for m in (m3, m3_50, m10))
-        loop, total, ph = _sitl(m3, model)
-        phases.append(ph)
+        want = set(args.only or [k for k, *_ in TARGETS])
+        nan = math.nan
+        loop = total = nan
+        if want & {"sitl_3_20hz", "session_overhead"}:
+            loop, total, ph = _sitl(m3, model)
+            phases.append(ph)
         runs["sitl_3_20hz"].append(loop / floor3)
-        runs["sitl_3_50hz"].append(_sitl(m3_50, model)[0] / floor3_50)
-        runs["sitl_10_ring"].append(_sitl(m10, model)[0] / floor10)
-        runs["inproc_3"].append(_inproc_loop_s(m3, model, "autopilot") / floor3)
+        runs["sitl_3_50hz"].append(_sitl(m3_50, model)[0] / floor3_50
+                                   if "sitl_3_50hz" in want else nan)
+        runs["sitl_10_ring"].append(_sitl(m10, model)[0] / floor10
+                                    if "sitl_10_ring" in want else nan)
+        runs["inproc_3"].append(_inproc_loop_s(m3, model, "autopilot") / floor3
+                                if "inproc_3" in want else nan)
         steps = (args.duration * m3.guidance.rate_hz * len(m3.aircraft)
                  * round(m3.model.jsbsim.rate_hz / m3.guidance.rate_hz))
-        agent_s = _agent_step_s(uni)
+        agent_s = _agent_step_s(uni) if "unicycle_step" in want else nan
         runs["unicycle_step"].append(agent_s / (floor3 / steps))
-        help_s = _cpf_help_s()
+        help_s = _cpf_help_s() if "session_overhead" in want else nan
         runs["session_overhead"].append((total - loop) / help_s)
-        with tempfile.TemporaryDirectory(prefix="bench_mem_") as tmp:
-            mem = {(d, p): _peak_rss_mb([*sim, "--duration", str(d), "--out",
-                                         f"{tmp}/r{d}{p}", *([] if p else ["--no-plots"])])
-                   for d in (100, 2000) for p in (False, True)}
+        mem = {(d, p): nan for d in (100, 2000) for p in (False, True)}
+        if want & {"memory", "memory_plots"}:
+            with tempfile.TemporaryDirectory(prefix="bench_mem_") as tmp:
+                mem = {(d, p): _peak_rss_mb([*sim, "--duration", str(d), "--out",
+                                             f"{tmp}/r{d}{p}", *([] if p else ["--no-plots"])])
+                       for d in (100, 2000) for p in (False, True)}
         runs["memory"].append(mem[2000, False] / mem[100, False])
         runs["memory_plots"].append(mem[2000, True] / mem[100, True])
         for k, v in (("floor_3", floor3), ("floor_3_50", floor3_50), ("floor_10", floor10),
@@ -297,6 +306,8 @@ def targets(args) -> int:
           f"{e['floor_10']:.2f} s (10)")
     print(f"{'figure':<48} {'measured':>9}  {'target':<16} met")
     for key, name, target, bound in TARGETS:
+        if args.only and key not in args.only:
+            continue
         v = med(runs[key])
         ok = v <= bound and (key not in ("memory", "memory_plots")
                              or e["mem2000p" if key == "memory_plots" else "mem2000"] < 400)
@@ -306,6 +317,8 @@ def targets(args) -> int:
           f"loop {e['sitl_loop_s']:.1f} s, `cpf --help` {e['help_s']:.2f} s; peak memory "
           f"{e['mem100']:.0f} / {e['mem2000']:.0f} MB (100 / 2000 s, no plots), "
           f"{e['mem100p']:.0f} / {e['mem2000p']:.0f} MB with plots")
+    if not phases:
+        return 0
     print("where a lockstep frame of the SITL goes (3 aircraft, vehicle process, µs per frame):")
     print("  " + ", ".join(f"{k} {med(p[k] for p in phases):.0f}" for k in phases[0]))
     return 0
@@ -320,6 +333,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--only", nargs="+", choices=[k for k, *_ in TARGETS], metavar="FIGURE",
+                    help="measure only these figures of the targets table: "
+                    + ", ".join(k for k, *_ in TARGETS))
     ap.add_argument("--rtf", action="store_true",
                     help="the real-time factor table of --sizes instead of the targets table")
     args = ap.parse_args(argv)
