@@ -392,10 +392,12 @@ class VehicleProcess:
         return True
 
     def _wait(self, signals: StopSignals, done, timeout_s: float, t_us: int,
-              what: str, waited: list[Hosted] | None = None, resend: bool = False) -> bool:
+              what: str, waited: list[Hosted] | None = None, resend: bool = False,
+              taken=None) -> bool:
         """Receive until ``done()``; False (outcome set) on a signal, orphaning or timeout.
         ``resend``: the frame's datagram goes again to each companion whose ack is late,
-        on its :attr:`Hosted.retry` schedule."""
+        on its :attr:`Hosted.retry` schedule. ``taken(h)``: called after each receive on
+        ``h`` (the lockstep loop flies on the aircraft whose answer is in)."""
         parent = ParentWatch(self.opts.exit_with_parent)
         now = time.monotonic()
         deadline = now + timeout_s
@@ -427,6 +429,8 @@ class VehicleProcess:
             for h in ready:
                 if h is not signals:
                     self._receive(h, t_us)
+                    if taken is not None:
+                        taken(h)
             if self.mismatched:
                 return False
         return True
@@ -499,6 +503,11 @@ class VehicleProcess:
 
     # ------------------------------------------------------------------ loops
     def run_lockstep(self, signals: StopSignals, report: JsonLines | None) -> None:
+        """Lockstep frames (module docstring). An aircraft whose companion has answered
+        the frame takes its commands and flies on at once (:meth:`StandInWorld.apply_one`,
+        :meth:`StandInWorld.end_one`), while the other companions still compute: the frame
+        ends the same, in less wall time. The next frame's datagrams go out once every
+        aircraft has flown on."""
         hosted = list(self.hosted.values())
         if not self._wait(signals, lambda: all(h.started for h in hosted),
                           self.opts.start_timeout_s, -1, "companion start (CPF_LOCKSTEP_ACK)"):
@@ -506,40 +515,63 @@ class VehicleProcess:
         self.world.start({h.aid: h.start_batch for h in hosted})
         wall0 = time.perf_counter()
         frame = self.frame_us
+        world = self.world
+        T = self.phases_s
+        flown: set[int] = set()  # aircraft done with the current frame
+        fly_s = [0.0, 0.0]  # this frame's wall time in commands, in log and advance
+
+        def fly_on(h: Hosted, t_us: int) -> None:
+            if h.aid in flown or (h.acked_us != t_us
+                                  and world.state(h.aid) is not LinkState.KILLED):
+                return
+            flown.add(h.aid)
+            q0 = time.perf_counter()
+            world.apply_one(h.aid, t_us)
+            q1 = time.perf_counter()
+            self._record(h.aid, t_us, world.end_one(h.aid, t_us))
+            fly_s[0] += q1 - q0
+            fly_s[1] += time.perf_counter() - q1
+
         try:
-            T = self.phases_s
             for k in range(self.n_frames):
                 p0 = time.perf_counter()
                 t_us = k * frame
+                flown.clear()
+                fly_s[0] = fly_s[1] = 0.0
                 self._pilot(t_us)
                 # every datagram first, then the sends back to back: a send wakes a
                 # companion, which may take this core; the others should be on their way
-                frame_out = self.world.frame_out(t_us)
+                frame_out = world.frame_out(t_us)
                 out = [self._frame_datagrams(h, t_us, frame_out[h.aid]) for h in hosted]
                 p1 = time.perf_counter()
                 for h, datagrams in zip(hosted, out):
                     self._transmit(h, datagrams)
                 p2 = time.perf_counter()
-                waited = [h for h in hosted if self.world.state(h.aid) is not LinkState.KILLED]
+                waited = [h for h in hosted if world.state(h.aid) is not LinkState.KILLED]
+                for h in hosted:  # a killed companion's aircraft is not waited for
+                    fly_on(h, t_us)
                 if not self._wait(signals, lambda t=t_us, w=waited: all(h.acked_us == t
                                                                         for h in w),
                                   self.opts.lockstep_timeout_s, t_us,
                                   f"lockstep ack for t = {seconds(t_us):g} s", waited,
-                                  resend=True):
+                                  resend=True, taken=lambda h, t=t_us: fly_on(h, t)):
                     return
                 if self._kills:
                     self._report_kills(report)
-                p3 = time.perf_counter()
-                self.world.apply(t_us)
+                for h in hosted:
+                    fly_on(h, t_us)
+                failed = world.close_frame(t_us)
                 p4 = time.perf_counter()
-                if not self._log_and_advance(t_us):
+                if failed is not None:
+                    self.outcome, self.reason = failed.outcome, failed.reason
                     return
-                p5 = time.perf_counter()
                 T[0] += p1 - p0
                 T[1] += p2 - p1
-                T[2] += p3 - p2
-                T[3] += p4 - p3
-                T[4] += p5 - p4
+                # the wait less the flying done inside it; commands and log_advance hold all
+                # the flying, wherever it was done
+                T[2] += (p4 - p2) - (fly_s[0] + fly_s[1])
+                T[3] += fly_s[0]
+                T[4] += fly_s[1]
                 if report is not None:
                     report.maybe(frame=k + 1, t_us=t_us + frame,
                                  wall_s=time.perf_counter() - wall0)

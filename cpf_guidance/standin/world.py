@@ -31,6 +31,12 @@ A frame at t_k, in this order:
    commanded), then every vehicle advances by one frame; the first vehicle that failed
    ends the run with :func:`vehicle_failure`'s outcome and reason.
 
+Aircraft share nothing inside a frame (each its own vehicle, endpoint, seeded generators), so
+steps 4 and 5 may also be taken aircraft by aircraft (:meth:`StandInWorld.apply_one`,
+:meth:`StandInWorld.end_one`, then :meth:`StandInWorld.close_frame` once all have), in any
+order: the ``cpf vehicle`` process flies each aircraft on as soon as its companion has
+answered, while the others still compute.
+
 The start-up batch (a companion's stream requests, sent before any frame) is taken at
 t = 0 by :meth:`StandInWorld.start`, before frame 0's telemetry: what that step of the
 endpoint gives (the acks, then the streams due at t = 0 at the rates just asked for) goes
@@ -253,27 +259,43 @@ class StandInWorld:
         """Every endpoint takes its companion's commands for frame ``t_us`` (none while the
         link is cut or the companion killed: dropped, counted); the replies wait for the
         next :meth:`frame_out`."""
-        for a in self._air.values():
-            self._telemetry(a, t_us)  # the frame's streams come before its commands
-            if a.state is LinkState.LIVE:
-                a.replies = a.replies + a.standin.command(t_us, a.inbound)
-            else:
-                a.dropped_by_faults += len(a.inbound)
-                a.standin.command(t_us, [])
-                a.replies = []
-            a.inbound = []
+        for aid in self._air:
+            self.apply_one(aid, t_us)
+
+    def apply_one(self, aid: int, t_us: int) -> None:
+        """:meth:`apply` for aircraft ``aid`` alone (aircraft do not share state, so each
+        may take its commands as soon as its companion has answered)."""
+        a = self._air[aid]
+        self._telemetry(a, t_us)  # the frame's streams come before its commands
+        if a.state is LinkState.LIVE:
+            a.replies = a.replies + a.standin.command(t_us, a.inbound)
+        else:
+            a.dropped_by_faults += len(a.inbound)
+            a.standin.command(t_us, [])
+            a.replies = []
+        a.inbound = []
 
     def end_frame(self, t_us: int) -> tuple[dict[int, LogRow], VehicleFailure | None]:
         """The log rows of frame ``t_us``, then every vehicle advanced by one frame; the
         failure that ends the run (the first aircraft in id order), or None."""
-        rows = {}
-        for aid, a in self._air.items():
-            cmd = a.standin.last_command
-            rows[aid] = LogRow(a.standin.vehicle.truth(),
-                               cmd.altitude_m if cmd is not None else math.nan)
-        vehicles = {aid: a.standin.vehicle for aid, a in self._air.items()}
-        failed = advance_all(vehicles, self.frame_us)
+        rows = {aid: self.end_one(aid, t_us) for aid in self._air}
+        return rows, self.close_frame(t_us)
+
+    def end_one(self, aid: int, t_us: int) -> LogRow:
+        """Aircraft ``aid``'s share of :meth:`end_frame`: its log row of frame ``t_us``, then
+        its vehicle advanced by one frame. Once every aircraft has had it,
+        :meth:`close_frame` ends the frame."""
+        a = self._air[aid]
+        cmd = a.standin.last_command
+        row = LogRow(a.standin.vehicle.truth(), cmd.altitude_m if cmd is not None else math.nan)
+        a.standin.vehicle.advance(self.frame_us)
+        return row
+
+    def close_frame(self, t_us: int) -> VehicleFailure | None:
+        """Frame ``t_us`` done, every aircraft advanced (:meth:`end_one`): the failure that
+        ends the run (the first failed aircraft in id order), or None."""
         self.frames_done += 1
-        if failed is None:
-            return rows, None
-        return rows, failure_of(failed, vehicles[failed], t_us + self.frame_us)
+        for aid, a in self._air.items():
+            if a.standin.vehicle.outcome() is not None:
+                return failure_of(aid, a.standin.vehicle, t_us + self.frame_us)
+        return None
