@@ -275,3 +275,58 @@ def test_a_position_older_than_the_last_step_is_counted_and_on_the_autopilot_clo
     else:
         assert taken is True and core.step_due and core.due_t_us is None  # held, not back
         assert core.poll([]).t_us is None and core.counters.clock_held == 1
+
+
+def test_aircraft_by_aircraft_in_any_order_flies_the_same_frames():
+    """The per-aircraft steps (begin_one, frame_out_one, apply_one, end_one, close_frame),
+    taken in reverse id order with the next frame drawn as soon as an aircraft has flown on
+    (as the lockstep vehicle process does, except on a pilot's or kill's frame), give the
+    same telemetry, replies and log rows as the whole-world calls, frame by frame (exactly:
+    every float compared with ==). Noise, faults and commands on: a shared generator or
+    any state shared between aircraft would show."""
+    sets = (FAULTS, "environment.noise={position_m: 0.5, velocity_mps: 0.1, attitude_deg: 0.3, "
+            "airspeed_mps: 0.2}")
+    m, whole = make_world(*sets)
+    _, split = make_world(*sets)
+    for w in (whole, split):
+        w.start({aid: stream_requests(m, aid) for aid in w.ids})
+    f, ids_ = m.frame_us, whole.ids
+
+    def answers(t):
+        return {aid: from_companion(aid, [set_attitude_target_roll(
+            0.05 * aid * math.sin(t / 3e5), t // 1000, aid), guided_change_speed(
+            15.0 + aid + math.cos(t / 4e5), aid)]) for aid in ids_}
+
+    def row(r):  # NaN (no command yet) as None, so that == compares it
+        return ({c: v for c, v in r.truth.items()},
+                None if math.isnan(r.altitude_cmd_m) else r.altitude_cmd_m)
+
+    def content(fo):
+        return (fo.kind, fo.autopilot_us, [(x.get_type(), x.to_dict()) for x in fo.replies],
+                [(x.get_type(), x.to_dict()) for x in fo.telemetry])
+
+    drawn = {}
+    for k in range(whole.n_frames):
+        t = k * f
+        out, rows, failed = fly(whole, t, answers(t))
+        for aid in ids_:
+            if aid not in drawn:
+                split.begin_one(aid, t)
+        assert [split.state(a) for a in ids_] == [whole.state(a) for a in ids_]
+        split_out = {aid: drawn.pop(aid, None) or split.frame_out_one(aid, t) for aid in ids_}
+        assert {a: content(o) for a, o in split_out.items()} == \
+            {a: content(o) for a, o in out.items()}, f"frame {k}"
+        for aid, msgs in answers(t).items():
+            split.frame_in(aid, msgs)
+        split_rows = {}
+        for aid in reversed(ids_):
+            split.apply_one(aid, t)
+            split_rows[aid] = split.end_one(aid, t)
+            if t + f < whole.n_frames * f and not split.eventful(aid, t + f):
+                split.begin_one(aid, t + f)
+                drawn[aid] = split.frame_out_one(aid, t + f)
+        assert split.close_frame(t) == failed
+        assert {a: row(r) for a, r in split_rows.items()} == {a: row(r) for a, r in rows.items()}
+    assert split.frames_done == whole.frames_done == whole.n_frames
+    assert [split.dropped_by_faults(a) for a in ids_] == [whole.dropped_by_faults(a)
+                                                          for a in ids_]

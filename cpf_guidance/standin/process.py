@@ -59,6 +59,7 @@ import logging
 import select
 import time
 from collections import Counter
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -440,10 +441,13 @@ class VehicleProcess:
         return h.started if t_us < 0 else h.acked_us == t_us
 
     # ------------------------------------------------------------------ per frame
-    def _pilot(self, t_us: int) -> None:
+    def _pilot(self, t_us: int, begun: Iterable[int] = ()) -> None:
         """The world's frame begins (the pilot's mode switches, each companion link's
-        state; the kills kept for :meth:`_report_kills`); the signing clocks move on."""
-        self._kills.extend((aid, t_us) for aid in self.world.begin_frame(t_us))
+        state; the kills kept for :meth:`_report_kills`) for every aircraft but those
+        ``begun`` already; the signing clocks move on."""
+        world = self.world
+        self._kills.extend((aid, t_us) for aid in world.ids
+                           if aid not in begun and world.begin_one(aid, t_us))
         sign_t = t_us if self.signing_epoch is not None else int(
             (time.monotonic() - self._wall0) * 1e6)
         for h in self.hosted.values():
@@ -504,10 +508,11 @@ class VehicleProcess:
     # ------------------------------------------------------------------ loops
     def run_lockstep(self, signals: StopSignals, report: JsonLines | None) -> None:
         """Lockstep frames (module docstring). An aircraft whose companion has answered
-        the frame takes its commands and flies on at once (:meth:`StandInWorld.apply_one`,
-        :meth:`StandInWorld.end_one`), while the other companions still compute: the frame
-        ends the same, in less wall time. The next frame's datagrams go out once every
-        aircraft has flown on."""
+        the frame takes its commands, flies on and draws its next frame's telemetry at once
+        (the world's per-aircraft steps), while the other companions still compute: the
+        frames are the same, in less wall time. The next frame's datagrams go out once
+        every aircraft has flown on. A next frame that brings an aircraft a pilot's mode
+        change or its companion's kill begins in order, with the others."""
         hosted = list(self.hosted.values())
         if not self._wait(signals, lambda: all(h.started for h in hosted),
                           self.opts.start_timeout_s, -1, "companion start (CPF_LOCKSTEP_ACK)"):
@@ -515,34 +520,45 @@ class VehicleProcess:
         self.world.start({h.aid: h.start_batch for h in hosted})
         wall0 = time.perf_counter()
         frame = self.frame_us
+        last_us = (self.n_frames - 1) * frame
         world = self.world
         T = self.phases_s
         flown: set[int] = set()  # aircraft done with the current frame
-        fly_s = [0.0, 0.0]  # this frame's wall time in commands, in log and advance
+        drawn: dict[int, FrameOut] = {}  # the next frame, begun and drawn already
+        early_s = [0.0, 0.0, 0.0]  # this frame's flying: next telemetry, commands, advance
 
         def fly_on(h: Hosted, t_us: int) -> None:
-            if h.aid in flown or (h.acked_us != t_us
-                                  and world.state(h.aid) is not LinkState.KILLED):
+            aid = h.aid
+            if aid in flown or (h.acked_us != t_us and world.state(aid) is not LinkState.KILLED):
                 return
-            flown.add(h.aid)
+            flown.add(aid)
             q0 = time.perf_counter()
-            world.apply_one(h.aid, t_us)
+            world.apply_one(aid, t_us)
             q1 = time.perf_counter()
-            self._record(h.aid, t_us, world.end_one(h.aid, t_us))
-            fly_s[0] += q1 - q0
-            fly_s[1] += time.perf_counter() - q1
+            self._record(aid, t_us, world.end_one(aid, t_us))
+            q2 = time.perf_counter()
+            t_next = t_us + frame
+            if (t_next <= last_us and h.standin.vehicle.outcome() is None
+                    and not world.eventful(aid, t_next)):
+                world.begin_one(aid, t_next)
+                drawn[aid] = world.frame_out_one(aid, t_next)
+            early_s[0] += time.perf_counter() - q2
+            early_s[1] += q1 - q0
+            early_s[2] += q2 - q1
 
         try:
             for k in range(self.n_frames):
                 p0 = time.perf_counter()
                 t_us = k * frame
-                flown.clear()
-                fly_s[0] = fly_s[1] = 0.0
-                self._pilot(t_us)
+                self._pilot(t_us, drawn)
                 # every datagram first, then the sends back to back: a send wakes a
                 # companion, which may take this core; the others should be on their way
-                frame_out = world.frame_out(t_us)
-                out = [self._frame_datagrams(h, t_us, frame_out[h.aid]) for h in hosted]
+                out = []
+                for h in hosted:
+                    fo = drawn.pop(h.aid, None) or world.frame_out_one(h.aid, t_us)
+                    out.append(self._frame_datagrams(h, t_us, fo))
+                flown.clear()
+                early = sum(early_s)
                 p1 = time.perf_counter()
                 for h, datagrams in zip(hosted, out):
                     self._transmit(h, datagrams)
@@ -561,22 +577,24 @@ class VehicleProcess:
                 for h in hosted:
                     fly_on(h, t_us)
                 failed = world.close_frame(t_us)
-                p4 = time.perf_counter()
+                p3 = time.perf_counter()
                 if failed is not None:
                     self.outcome, self.reason = failed.outcome, failed.reason
                     return
+                # the wait less the flying done inside it (the phases of the flying hold it,
+                # wherever it was done: the next frame's telemetry in telemetry_encode)
+                flying = sum(early_s) - early
                 T[0] += p1 - p0
                 T[1] += p2 - p1
-                # the wait less the flying done inside it; commands and log_advance hold all
-                # the flying, wherever it was done
-                T[2] += (p4 - p2) - (fly_s[0] + fly_s[1])
-                T[3] += fly_s[0]
-                T[4] += fly_s[1]
+                T[2] += (p3 - p2) - flying
                 if report is not None:
                     report.maybe(frame=k + 1, t_us=t_us + frame,
                                  wall_s=time.perf_counter() - wall0)
         finally:
             self.loop_wall_s = time.perf_counter() - wall0
+            T[0] += early_s[0]
+            T[3] += early_s[1]
+            T[4] += early_s[2]
 
     def run_realtime(self, signals: StopSignals, report: JsonLines | None) -> None:
         hosted = list(self.hosted.values())

@@ -32,10 +32,12 @@ A frame at t_k, in this order:
    ends the run with :func:`vehicle_failure`'s outcome and reason.
 
 Aircraft share nothing inside a frame (each its own vehicle, endpoint, seeded generators), so
-steps 4 and 5 may also be taken aircraft by aircraft (:meth:`StandInWorld.apply_one`,
-:meth:`StandInWorld.end_one`, then :meth:`StandInWorld.close_frame` once all have), in any
-order: the ``cpf vehicle`` process flies each aircraft on as soon as its companion has
-answered, while the others still compute.
+every step may also be taken aircraft by aircraft (:meth:`StandInWorld.begin_one`,
+:meth:`StandInWorld.frame_out_one`, :meth:`StandInWorld.apply_one`,
+:meth:`StandInWorld.end_one`; then :meth:`StandInWorld.close_frame` once all have ended the
+frame), each aircraft in this order, the aircraft in any order: the ``cpf vehicle`` process
+flies each aircraft on as soon as its companion has answered, and draws its next frame,
+while the other companions still compute.
 
 The start-up batch (a companion's stream requests, sent before any frame) is taken at
 t = 0 by :meth:`StandInWorld.start`, before frame 0's telemetry: what that step of the
@@ -157,6 +159,10 @@ def failure_of(aid: int, vehicle: Vehicle, t_us: int) -> VehicleFailure:
     return vehicle_failure(aid, vehicle.outcome() or "", t_us, vehicle.outcome_detail())
 
 
+_DELIVERY = {LinkState.LIVE: Delivery.TELEMETRY, LinkState.CUT: Delivery.TICK,
+             LinkState.KILLED: Delivery.NOTHING}
+
+
 @dataclass
 class _Aircraft:
     standin: StandIn
@@ -214,21 +220,30 @@ class StandInWorld:
     def begin_frame(self, t_us: int) -> list[int]:
         """The pilot's mode changes and each link's state at frame ``t_us``; the aircraft
         whose companion is killed at this frame."""
+        return [aid for aid in self._air if self.begin_one(aid, t_us)]
+
+    def begin_one(self, aid: int, t_us: int) -> bool:
+        """:meth:`begin_frame` for aircraft ``aid`` alone: True if its companion is killed at
+        this frame."""
         tl = self.timeline
+        a = self._air[aid]
         for change in tl.modes_at(t_us):
-            a = self._air.get(change.aircraft)
-            if a is not None:
+            if change.aircraft == aid:
                 a.standin.set_mode(PlaneMode[change.mode], t_us)
-        killed = []
-        for aid, a in self._air.items():
-            if a.state is LinkState.KILLED:
-                continue
-            if tl.killed(aid, t_us):
-                a.state, a.killed_at_us = LinkState.KILLED, t_us
-                killed.append(aid)
-            else:
-                a.state = LinkState.CUT if tl.link_cut(aid, t_us) else LinkState.LIVE
-        return killed
+        if a.state is LinkState.KILLED:
+            return False
+        if tl.killed(aid, t_us):
+            a.state, a.killed_at_us = LinkState.KILLED, t_us
+            return True
+        a.state = LinkState.CUT if tl.link_cut(aid, t_us) else LinkState.LIVE
+        return False
+
+    def eventful(self, aid: int, t_us: int) -> bool:
+        """True if frame ``t_us`` brings aircraft ``aid`` a pilot's mode change or its
+        companion's kill (a frame a transport begins with the others, in order)."""
+        tl = self.timeline
+        return (any(c.aircraft == aid for c in tl.modes_at(t_us))
+                or (self._air[aid].state is not LinkState.KILLED and tl.killed(aid, t_us)))
 
     def _telemetry(self, a: _Aircraft, t_us: int) -> Messages:
         if a.telemetry_t_us != t_us:
@@ -239,17 +254,18 @@ class StandInWorld:
     def frame_out(self, t_us: int) -> dict[int, FrameOut]:
         """Per aircraft what frame ``t_us`` sends to its companion and its mirrors (see
         :class:`FrameOut`); the replies owed are handed over (each goes out once)."""
-        out = {}
-        for aid, a in self._air.items():
-            telemetry = self._telemetry(a, t_us)
-            kind = {LinkState.LIVE: Delivery.TELEMETRY, LinkState.CUT: Delivery.TICK,
-                    LinkState.KILLED: Delivery.NOTHING}[a.state]
-            if kind is Delivery.TICK:
-                a.ticks += 1
-            replies = tuple(a.replies) if kind is not Delivery.NOTHING else ()
-            a.replies = []
-            out[aid] = FrameOut(aid, kind, a.standin.autopilot_us(t_us), replies, telemetry)
-        return out
+        return {aid: self.frame_out_one(aid, t_us) for aid in self._air}
+
+    def frame_out_one(self, aid: int, t_us: int) -> FrameOut:
+        """:meth:`frame_out` for aircraft ``aid`` alone."""
+        a = self._air[aid]
+        telemetry = self._telemetry(a, t_us)
+        kind = _DELIVERY[a.state]
+        if kind is Delivery.TICK:
+            a.ticks += 1
+        replies = tuple(a.replies) if kind is not Delivery.NOTHING else ()
+        a.replies = []
+        return FrameOut(aid, kind, a.standin.autopilot_us(t_us), replies, telemetry)
 
     def frame_in(self, aid: int, messages: Iterable[cpfmav.MAVLink_message]) -> None:
         """The companion's messages for the current frame (its answer)."""
