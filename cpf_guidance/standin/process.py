@@ -231,6 +231,9 @@ class VehicleProcess:
         self.loop_wall_s = 0.0
         self.phases_s = [0.0] * len(PHASES)  # lockstep: wall time per phase of the frames
         self.overruns = 0
+        self._parent = ParentWatch(opts.exit_with_parent)
+        self._by_fd = {h.fileno(): h for h in self.hosted.values()}
+        self._fds: list[int] | None = None
 
     # ------------------------------------------------------------------ I/O
     def _encode(self, h: Hosted, t_us: int, replies: list, telemetry: list, log: bool = True
@@ -399,11 +402,12 @@ class VehicleProcess:
         ``resend``: the frame's datagram goes again to each companion whose ack is late,
         on its :attr:`Hosted.retry` schedule. ``taken(h)``: called after each receive on
         ``h`` (the lockstep loop flies on the aircraft whose answer is in)."""
-        parent = ParentWatch(self.opts.exit_with_parent)
+        parent = self._parent
         now = time.monotonic()
         deadline = now + timeout_s
         socks = list(self.hosted.values()) if waited is None else waited
-        every = list(self.hosted.values())
+        by_fd = self._by_fd
+        fds = self._fds_of(signals)
         if resend:
             for h in socks:
                 h.retry = RESEND.start(now)
@@ -417,24 +421,31 @@ class VehicleProcess:
                 return False
             wait_s = min(left, 0.25)
             if resend:
-                late = [h for h in socks if not self._is_done(h, t_us)]
-                for h in late:
-                    if h.retry is not None and h.retry.fire(now):
-                        self._resend_frame(h)
-                wait_s = min([wait_s, *(h.retry.due_s - now for h in late if h.retry)])
-            ready, _, _ = select.select([*every, signals], [], [], max(wait_s, 0.0))
+                for h in socks:
+                    if h.retry is not None and not self._is_done(h, t_us):
+                        if h.retry.fire(now):
+                            self._resend_frame(h)
+                        wait_s = min(wait_s, h.retry.due_s - now)
+            ready, _, _ = select.select(fds, [], [], max(wait_s, 0.0))
             if signals.stopped or parent.orphaned():
                 self.outcome = RunOutcome.INTERRUPTED
                 self.reason = "stopped by a signal" if signals.stopped else "parent died"
                 return False
-            for h in ready:
-                if h is not signals:
+            for fd in ready:
+                h = by_fd.get(fd)
+                if h is not None:
                     self._receive(h, t_us)
                     if taken is not None:
                         taken(h)
             if self.mismatched:
                 return False
         return True
+
+    def _fds_of(self, signals: StopSignals) -> list[int]:
+        """The descriptors a wait selects on: every aircraft's socket and ``signals``."""
+        if self._fds is None or self._fds[-1] != signals.fileno():
+            self._fds = [*self._by_fd, signals.fileno()]
+        return self._fds
 
     @staticmethod
     def _is_done(h: Hosted, t_us: int) -> bool:
@@ -598,7 +609,7 @@ class VehicleProcess:
 
     def run_realtime(self, signals: StopSignals, report: JsonLines | None) -> None:
         hosted = list(self.hosted.values())
-        parent = ParentWatch(self.opts.exit_with_parent)
+        parent = self._parent
         frame = self.frame_us
         if self.opts.wait_for_companions and not self._wait(
                 signals, lambda: all(h.companion is not None for h in hosted),
@@ -631,14 +642,14 @@ class VehicleProcess:
                         if left < -seconds(frame):
                             self.overruns += 1
                         break
-                    ready, _, _ = select.select([*hosted, signals], [], [], left)
+                    ready, _, _ = select.select(self._fds_of(signals), [], [], left)
                     if signals.stopped or parent.orphaned():
                         self.outcome = RunOutcome.INTERRUPTED
                         self.reason = "stopped by a signal" if signals.stopped else "parent died"
                         return
-                    for h in ready:
-                        if h is not signals:
-                            self._receive(h, t_us + frame)
+                    for fd in ready:
+                        if fd in self._by_fd:
+                            self._receive(self._by_fd[fd], t_us + frame)
                     if self.mismatched:
                         return
         finally:
