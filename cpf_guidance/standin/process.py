@@ -236,18 +236,6 @@ class VehicleProcess:
         self._fds: list[int] | None = None
 
     # ------------------------------------------------------------------ I/O
-    def _encode(self, h: Hosted, t_us: int, replies: list, telemetry: list, log: bool = True
-                ) -> tuple[bytes, bytes]:
-        """(datagram for the companion: replies then telemetry, datagram for the mirrors:
-        telemetry only; ArduPilot answers a command on the link it came from only)."""
-        enc = h.codec.encode
-        rep = [enc(m) for m in replies]
-        tel = [enc(m) for m in telemetry]
-        if log and h.tlog is not None:
-            h.tlog.write_frames(t_us, rep + tel)
-        tel_bytes = b"".join(tel)
-        return b"".join(rep) + tel_bytes, tel_bytes
-
     def _transmit(self, h: Hosted, datagrams: tuple[bytes, bytes]) -> None:
         to_companion, to_mirrors = datagrams
         if h.companion is not None and to_companion:
@@ -473,26 +461,42 @@ class VehicleProcess:
                 report.now(kill=aid, t_us=t_us)
         self._kills.clear()
 
-    def _frame_datagrams(self, h: Hosted, t_us: int, fo: FrameOut) -> tuple[bytes, bytes]:
-        """(to the companion, to the mirrors) for the world's frame ``fo``: its neighbours'
-        changed coordination counts (lockstep), then what the world sends the companion;
-        on a cut link in lockstep a CPF_LOCKSTEP_TICK in place of the telemetry (in real
-        time nothing); a killed companion nothing."""
+    def _frame_datagrams(self, h: Hosted, t_us: int, fo: FrameOut,
+                         packed: tuple[list[bytes], list[bytes]] | None = None
+                         ) -> tuple[bytes, bytes]:
+        """(to the companion, to the mirrors) for the world's frame ``fo``: what the world
+        sends the companion (replies, then telemetry; ``packed``: those frames encoded
+        already, by :meth:`_pack`), then its neighbours' changed coordination counts
+        (lockstep); on a cut link in lockstep a CPF_LOCKSTEP_TICK in place of the telemetry
+        (in real time nothing); a killed companion nothing."""
+        enc = h.codec.encode
         if fo.kind is Delivery.TELEMETRY:
-            head = [*self._link_counts(h), *fo.replies]
-            out = self._encode(h, t_us, head, list(fo.telemetry))
-            h.frame = ([*head, *fo.telemetry], out[0], Datagram.TELEMETRY)
+            rep, tel = packed if packed is not None else self._pack(h, fo)
+            counts = self._link_counts(h)
+            frames = rep + tel + [enc(m) for m in counts]
+            if h.tlog is not None:
+                h.tlog.write_frames(t_us, frames)
+            out = b"".join(frames), b"".join(tel)
+            h.frame = ([*fo.replies, *fo.telemetry, *counts], out[0], Datagram.TELEMETRY)
             return out
-        _, to_mirrors = self._encode(h, t_us, [], list(fo.to_mirrors), log=False)
+        to_mirrors = b"".join(enc(m) for m in fo.to_mirrors)
         if fo.kind is Delivery.TICK and self.opts.lockstep:
             h.ticks += 1
-            tick = lockstep_tick(fo.autopilot_us, h.aid)
-            body = [*self._link_counts(h), *fo.replies, tick]
-            to_companion, _ = self._encode(h, t_us, body, [])
+            body = [*fo.replies, *self._link_counts(h), lockstep_tick(fo.autopilot_us, h.aid)]
+            frames = [enc(m) for m in body]
+            if h.tlog is not None:
+                h.tlog.write_frames(t_us, frames)
+            to_companion = b"".join(frames)
             h.frame = (body, to_companion, Datagram.TICK)
             return to_companion, to_mirrors
         h.frame = None
         return b"", to_mirrors
+
+    @staticmethod
+    def _pack(h: Hosted, fo: FrameOut) -> tuple[list[bytes], list[bytes]]:
+        """The frames of ``fo``'s replies and telemetry (the sequence numbers move on)."""
+        enc = h.codec.encode
+        return [enc(m) for m in fo.replies], [enc(m) for m in fo.telemetry]
 
     def _log_and_advance(self, t_us: int) -> bool:
         """Log every aircraft's frame, advance them; False (outcome set) if one failed."""
@@ -519,9 +523,10 @@ class VehicleProcess:
     # ------------------------------------------------------------------ loops
     def run_lockstep(self, signals: StopSignals, report: JsonLines | None) -> None:
         """Lockstep frames (module docstring). An aircraft whose companion has answered
-        the frame takes its commands, flies on and draws its next frame's telemetry at once
-        (the world's per-aircraft steps), while the other companions still compute: the
-        frames are the same, in less wall time. The next frame's datagrams go out once
+        the frame takes its commands, flies on, draws its next frame's telemetry and encodes
+        it at once (the world's per-aircraft steps), while the other companions still
+        compute: the frames are the same, in less wall time; the neighbours' coordination
+        counts, known at the barrier, come last in the datagram. The next frame's datagrams go out once
         every aircraft has flown on. A next frame that brings an aircraft a pilot's mode
         change or its companion's kill begins in order, with the others."""
         hosted = list(self.hosted.values())
@@ -536,6 +541,7 @@ class VehicleProcess:
         T = self.phases_s
         flown: set[int] = set()  # aircraft done with the current frame
         drawn: dict[int, FrameOut] = {}  # the next frame, begun and drawn already
+        packed: dict[int, tuple[list[bytes], list[bytes]]] = {}  # and encoded (unsigned)
         early_s = [0.0, 0.0, 0.0]  # this frame's flying: next telemetry, commands, advance
 
         def fly_on(h: Hosted, t_us: int) -> None:
@@ -552,7 +558,9 @@ class VehicleProcess:
             if (t_next <= last_us and h.standin.vehicle.outcome() is None
                     and not world.eventful(aid, t_next)):
                 world.begin_one(aid, t_next)
-                drawn[aid] = world.frame_out_one(aid, t_next)
+                drawn[aid] = fo = world.frame_out_one(aid, t_next)
+                if fo.kind is Delivery.TELEMETRY and h.codec.signing is None:
+                    packed[aid] = self._pack(h, fo)  # (signed: the clock moves on first)
             early_s[0] += time.perf_counter() - q2
             early_s[1] += q1 - q0
             early_s[2] += q2 - q1
@@ -567,7 +575,7 @@ class VehicleProcess:
                 out = []
                 for h in hosted:
                     fo = drawn.pop(h.aid, None) or world.frame_out_one(h.aid, t_us)
-                    out.append(self._frame_datagrams(h, t_us, fo))
+                    out.append(self._frame_datagrams(h, t_us, fo, packed.pop(h.aid, None)))
                 flown.clear()
                 early = sum(early_s)
                 p1 = time.perf_counter()

@@ -14,11 +14,12 @@ UNIX(t_k) − the team epoch, the same for every aircraft).
    the first START as the start-up batch (anything from the companion after it and before
    frame 0 is a retry and is dropped), hands the batch to its endpoint at t = 0, and waits
    until every companion of the session has started.
-2. Telemetry. For each aircraft, the stand-in sends ONE datagram: its neighbours'
-   coordination counts that changed (``CPF_LOCKSTEP_SENT``, see "Recovery"), the replies to
-   the companion's messages of the previous frame (COMMAND_ACK, STATUSTEXT, requested
-   messages), then the telemetry due at t_k, in the endpoint's order. The same bytes go to
-   every mirror (a GCS).
+2. Telemetry. For each aircraft, the stand-in sends ONE datagram: the replies to the
+   companion's messages of the previous frame (COMMAND_ACK, STATUSTEXT, requested
+   messages), the telemetry due at t_k in the endpoint's order, then its neighbours'
+   coordination counts that changed (``CPF_LOCKSTEP_SENT``, see "Recovery"; last, because
+   they are known only at the barrier, when the rest may be encoded already). The
+   telemetry's bytes go to every mirror (a GCS).
 3. Companion. On that datagram the companion feeds every message to its core, then (its
    GLOBAL_POSITION_INT has a new time_boot_ms) drains its coordination socket, keeps aside
    every message stamped t ≥ g_k (a faster neighbour already working on frame k), sorts the
@@ -28,8 +29,13 @@ UNIX(t_k) − the team epoch, the same for every aircraft).
    followed by ``CPF_LOCKSTEP_ACK(time_usec=a_k)``.
    A companion with no time base yet (unix clock, no GPS time) runs no guidance and sends
    the ack alone.
-4. Barrier. The stand-in applies every companion's commands only when all acks for t_k are
-   in, then logs the frame and advances every vehicle by one frame.
+4. Barrier. The stand-in takes a companion's commands once its ack for t_k is in, logs that
+   aircraft's frame, advances its vehicle by one frame and draws (and encodes) its frame
+   k+1, while the other companions still compute (aircraft share nothing, so the order does
+   not change a bit; a frame k+1 that brings the aircraft a pilot's mode change or its
+   companion's kill waits for the barrier). Frame k+1's datagrams go out only when every
+   ack for t_k is in and every aircraft has advanced: a vehicle lost in frame k ends the
+   run before any companion sees frame k+1.
 
 Why coordination is complete at step 3 of frame k+1: companion i sent its frame-k
 coordination datagrams before its frame-k ack; the stand-in sends telemetry k+1 only after
