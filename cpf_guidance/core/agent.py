@@ -23,11 +23,13 @@ from dataclasses import dataclass
 from cpf_guidance.core.coordination import CoordinationParams, Coordinator
 from cpf_guidance.core.guard import GuardLimits, MessageGuard, OwnTheta
 from cpf_guidance.core.following import (
-    Feedforward, FollowingGains, airspeed_for_groundspeed, following_law, path_error,
+    Feedforward, FollowingGains, airspeed_for_groundspeed_rot, following_law_rot, path_error_rot,
     roll_from_turn_rate,
 )
 from cpf_guidance.core.paths import OffsetPath
-from cpf_guidance.core.types import AutopilotCommand, CoordMessage, Outbound, VehicleEstimate
+from cpf_guidance.core.types import (
+    AutopilotCommand, CoordMessage, Outbound, VehicleEstimate, course_over_ground_rad,
+)
 
 __all__ = ["Limits", "AgentParams", "AgentStatus", "Agent"]
 
@@ -101,6 +103,17 @@ class Agent:
         self._t_prev: float | None = None
         self._last_sat = (False, False)
         self.guard = None
+        # the frozen parameters a step reads, looked up once
+        self._vd_mps = params.coordination.vd_mps
+        self._along_m = params.coordination.along_m
+        self._path_pd = params.path.position_derivative
+        self._gains = params.gains
+        self._full_feedforward = params.gains.feedforward is Feedforward.FULL
+        self._use_wind = params.use_wind
+        self._airspeed_min_mps = params.limits.airspeed_min_mps
+        self._airspeed_max_mps = params.limits.airspeed_max_mps
+        self._bank_limit_rad = params.limits.bank_limit_rad
+        self._altitude_m = params.altitude_m
         self._engaged_s = 0.0  # when the coordination started (the guard's first contact)
         if params.guard is not None:
             self.guard = MessageGuard(params.agent_id, frozenset(params.roster),
@@ -135,65 +148,80 @@ class Agent:
 
     def step(self, t_s: float, est: VehicleEstimate,
              inbox: list[CoordMessage]) -> tuple[AutopilotCommand, list[Outbound]]:
-        p = self.p
-        events_before = self.coord.counters.events
-        if not self.coord.started:
+        c = self.coord
+        counters = c.counters
+        events_before = counters.events
+        if not c.started:
+            p = self.p
             g0 = p.gamma0_m
             if g0 is None:
                 g0 = p.path.nearest(est.north_m, est.east_m, 0.0)
             self._engaged_s = t_s
             inbox = self._screen(t_s, inbox, g0 - p.coordination.along_m)
-            out = self.coord.start(t_s, g0, dict(p.priors) or None, inbox)
-        else:
-            out = self.coord.step(t_s, self._screen(t_s, inbox, self.coord.theta(t_s)))
-        if self._t_prev is not None:
-            dt = max(t_s - self._t_prev, 0.0)
+            out = c.start(t_s, g0, dict(p.priors) or None, inbox)
+        else:  # an empty inbox needs no screening (nor θ for it)
+            out = c.step(t_s, self._screen(t_s, inbox, c.theta(t_s)) if inbox else inbox)
+        t_prev = self._t_prev
+        if t_prev is not None:
+            dt = max(t_s - t_prev, 0.0)
             self.roll_saturated_s += dt * self._last_sat[0]
             self.airspeed_saturated_s += dt * self._last_sat[1]
         self._t_prev = t_s
 
-        c = self.coord
+        vd, vr = self._vd_mps, c.vr
         gamma = c.gamma(t_s)
-        vd, vr = c.p.vd_mps, c.vr
-        pd = p.path.position(gamma)
-        dpd = p.path.derivative(gamma)
-        psi = est.course_rad
-        g = p.gains
-        e1, e2 = path_error(est.north_m, est.east_m, psi, pd, g.eps1_m, g.eps2_m)
-        v_ff = vd + vr if g.feedforward is Feedforward.FULL else vd
-        v_f, omega = following_law(e1, e2, psi, dpd, v_ff, g)
+        pd, dpd = self._path_pd(gamma)
+        psi = course_over_ground_rad(est.vn_mps, est.ve_mps, est.yaw_rad)
+        cos_psi, sin_psi = math.cos(psi), math.sin(psi)
+        g = self._gains
+        e1, e2 = path_error_rot(est.north_m, est.east_m, cos_psi, sin_psi, pd, g.eps1_m,
+                                g.eps2_m)
+        v_ff = vd + vr if self._full_feedforward else vd
+        v_f, omega = following_law_rot(e1, e2, cos_psi, sin_psi, dpd, v_ff, g)
 
-        lim = p.limits
         w_along = 0.0
-        if p.use_wind:
-            air = airspeed_for_groundspeed(v_f, psi, est.wind_n_mps, est.wind_e_mps)
+        if self._use_wind:
+            wind_n, wind_e = est.wind_n_mps, est.wind_e_mps
+            air = airspeed_for_groundspeed_rot(v_f, cos_psi, sin_psi, wind_n, wind_e)
             if v_f < 0.0:
                 air = 0.0  # asks to go backwards: as slow as allowed
-            w_along = est.wind_n_mps * math.cos(psi) + est.wind_e_mps * math.sin(psi)
+            w_along = wind_n * cos_psi + wind_e * sin_psi
         else:
             air = v_f
-        # the envelope is equivalent airspeed: in true airspeed it widens with altitude
+        # the envelope is equivalent airspeed: in true airspeed it widens with altitude;
+        # clip(x, lo, hi) written as max(lo, min(hi, x)) does: min(hi, x) is x only when
+        # x < hi, max(lo, y) is y only when y > lo (a NaN gives the bound)
         r = est.eas2tas
-        air_c = max(lim.airspeed_min_mps * r, min(lim.airspeed_max_mps * r, air))
+        air_hi = self._airspeed_max_mps * r
+        air_lo = self._airspeed_min_mps * r
+        air_c = air if air < air_hi else air_hi
+        if not air_c > air_lo:
+            air_c = air_lo
         # bank for the turn rate at the speed that will be flown: v_f itself inside the
         # envelope (φ = atan2(v_f ω, g)), else the ground speed of the clipped airspeed (a
-        # negative v_f would otherwise flip the sign of the bank)
-        v_turn = v_f if air_c == air else max(air_c + w_along, 0.5 * air_c)
+        # negative v_f would otherwise flip the sign of the bank), max(x, ½ air_c)
+        if air_c == air:
+            v_turn = v_f
+        else:
+            v_turn = air_c + w_along
+            half = 0.5 * air_c
+            if half > v_turn:
+                v_turn = half
         roll = roll_from_turn_rate(v_turn, omega)
-        roll_c = max(-lim.bank_limit_rad, min(lim.bank_limit_rad, roll))
-        sat = (roll_c != roll, air_c != air)
-        self._last_sat = sat
+        bank = self._bank_limit_rad
+        roll_c = roll if roll < bank else bank
+        if not roll_c > -bank:
+            roll_c = -bank
+        roll_sat, air_sat = roll_c != roll, air_c != air
+        self._last_sat = (roll_sat, air_sat)
 
-        q = c.q(t_s)
+        theta = gamma - self._along_m  # c.theta(t_s), from this γ
+        q = c.q_of_theta(t_s, theta)
+        cp = c.p
         self.status = AgentStatus(
-            t_s=t_s, gamma_m=gamma, theta_m=gamma - c.p.along_m,  # c.theta(t_s), from this γ
-            vr_mps=vr, q_m=q, q_ref_m=c.q_ref,
-            bound_m=c.p.beta * abs(q) + c.p.mu_m, e1_m=e1, e2_m=e2, speed_cmd_mps=v_f,
-            turn_rate_rps=omega, roll_cmd_rad=roll_c, airspeed_cmd_mps=air_c,
-            roll_saturated=sat[0], airspeed_saturated=sat[1],
-            event=c.counters.events > events_before,
-        )
-        return AutopilotCommand(roll_c, air_c, p.altitude_m), out
+            t_s, gamma, theta, vr, q, c.q_ref, cp.beta * abs(q) + cp.mu_m, e1, e2, v_f,
+            omega, roll_c, air_c, roll_sat, air_sat, counters.events > events_before)
+        return AutopilotCommand(roll_c, air_c, self._altitude_m), out
 
     def disengage(self, t_s: float) -> list[Outbound]:
         """The aircraft leaves the guidance (out of GUIDED, autopilot lost): tell the team."""

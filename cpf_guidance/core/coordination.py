@@ -172,6 +172,9 @@ class Coordinator:
         self._outbox: list[Outbound] = []
         self._engaged = True
         self._t_last = None
+        # which per-step checks can ever apply (the parameters are frozen)
+        self._vr_capped = math.isfinite(params.vr_max_mps)
+        self._silence_checked = math.isfinite(params.silence_timeout_s)
 
     # ----------------------------------------------------------------- state
     def gamma(self, t_s: float) -> float:
@@ -188,7 +191,10 @@ class Coordinator:
     def q(self, t_s: float) -> float:
         """q_i(t) from what i knows now: Σ_j (θ_i(t) − θ_j(t)) over the active views, in id
         order (each term as :meth:`NeighbourView.theta_at` writes θ_j)."""
-        th = self.theta(t_s)
+        return self.q_of_theta(t_s, self.theta(t_s))
+
+    def q_of_theta(self, t_s: float, th: float) -> float:
+        """:meth:`q` for a caller that has θ_i(t) = :meth:`theta` already."""
         vd = self.p.vd_mps
         views = self.views
         return sum([th - (v.theta_m + (vd + v.vr_mps) * (t_s - v.stamp_s))
@@ -244,9 +250,11 @@ class Coordinator:
         if not self.started:
             raise RuntimeError("Coordinator.start() must be called before step()")
         self._advance_clock(t_s)
-        for msg in sorted(inbox, key=inbox_order):
-            self._receive(t_s, msg)
-        self._check_silence(t_s)
+        if inbox:
+            for msg in sorted(inbox, key=inbox_order):
+                self._receive(t_s, msg)
+        if self._silence_checked:
+            self._check_silence(t_s)
         if not self._engaged:
             return self._flush()
         if self._pending_query is not None:
@@ -260,9 +268,9 @@ class Coordinator:
         return self._flush()
 
     def _advance_clock(self, t_s: float) -> None:
-        if self._t_last is not None:
+        if self._t_last is not None and self._vr_capped:
             dt = t_s - self._t_last
-            if abs(self.vr) >= self.p.vr_max_mps and math.isfinite(self.p.vr_max_mps):
+            if abs(self.vr) >= self.p.vr_max_mps:
                 self.counters.vr_saturated_s += max(dt, 0.0)
         self._t_last = t_s
 
@@ -422,7 +430,7 @@ class Coordinator:
 
     def _check_silence(self, t_s: float) -> None:
         # away from coordination, neighbours rightly stop talking to us
-        if not math.isfinite(self.p.silence_timeout_s) or not self._engaged:
+        if not self._silence_checked or not self._engaged:
             return
         for j, v in self.views.items():
             if v.active and t_s - v.heard_s > self.p.silence_timeout_s + TIME_TOL_S:

@@ -28,12 +28,15 @@ __all__ = [
     "Feedforward",
     "FollowingGains",
     "path_error",
+    "path_error_rot",
     "following_law",
+    "following_law_rot",
     "error_rate",
     "lyapunov_rate",
     "ultimate_bound",
     "roll_from_turn_rate",
     "airspeed_for_groundspeed",
+    "airspeed_for_groundspeed_rot",
 ]
 
 
@@ -64,15 +67,30 @@ class FollowingGains:
 def path_error(north_m: float, east_m: float, psi_rad: float, pd: tuple[float, float],
                eps1_m: float, eps2_m: float) -> tuple[float, float]:
     """e = Rᵀ(ψ)(p − p_d) + ε, in the body frame (forward, right), m."""
+    return path_error_rot(north_m, east_m, math.cos(psi_rad), math.sin(psi_rad), pd,
+                          eps1_m, eps2_m)
+
+
+def path_error_rot(north_m: float, east_m: float, cos_psi: float, sin_psi: float,
+                   pd: tuple[float, float], eps1_m: float, eps2_m: float) -> tuple[float, float]:
+    """:func:`path_error` with R(ψ) given by (cos ψ, sin ψ), for a caller that already has
+    them (the same floating-point operations, so the same result bit for bit)."""
     dn, de = north_m - pd[0], east_m - pd[1]
-    c, s = math.cos(psi_rad), math.sin(psi_rad)
+    c, s = cos_psi, sin_psi
     return (c * dn + s * de + eps1_m, -s * dn + c * de + eps2_m)
 
 
 def following_law(e1_m: float, e2_m: float, psi_rad: float, dpd: tuple[float, float],
                   v_ff: float, gains: FollowingGains) -> tuple[float, float]:
     """u = Δ⁻¹ (−K_p ê + Rᵀ(ψ) ∂p_d/∂γ · v_ff) → (v_f m/s, ω rad/s). ``e`` is the estimate ê."""
-    c, s = math.cos(psi_rad), math.sin(psi_rad)
+    return following_law_rot(e1_m, e2_m, math.cos(psi_rad), math.sin(psi_rad), dpd, v_ff, gains)
+
+
+def following_law_rot(e1_m: float, e2_m: float, cos_psi: float, sin_psi: float,
+                      dpd: tuple[float, float], v_ff: float,
+                      gains: FollowingGains) -> tuple[float, float]:
+    """:func:`following_law` with R(ψ) given by (cos ψ, sin ψ) (bit for bit the same)."""
+    c, s = cos_psi, sin_psi
     w1 = (c * dpd[0] + s * dpd[1]) * v_ff
     w2 = (-s * dpd[0] + c * dpd[1]) * v_ff
     a1 = -gains.kp1 * e1_m + w1
@@ -121,6 +139,14 @@ def airspeed_for_groundspeed(groundspeed_mps: float, course_rad: float, wind_n_m
                              wind_e_mps: float) -> float:
     """The airspeed that gives ``groundspeed_mps`` along ``course_rad`` in the given wind
     (air velocity = ground velocity − wind)."""
-    an = groundspeed_mps * math.cos(course_rad) - wind_n_mps
-    ae = groundspeed_mps * math.sin(course_rad) - wind_e_mps
+    return airspeed_for_groundspeed_rot(groundspeed_mps, math.cos(course_rad),
+                                        math.sin(course_rad), wind_n_mps, wind_e_mps)
+
+
+def airspeed_for_groundspeed_rot(groundspeed_mps: float, cos_course: float, sin_course: float,
+                                 wind_n_mps: float, wind_e_mps: float) -> float:
+    """:func:`airspeed_for_groundspeed` with the course given by its cosine and sine (bit for
+    bit the same)."""
+    an = groundspeed_mps * cos_course - wind_n_mps
+    ae = groundspeed_mps * sin_course - wind_e_mps
     return math.hypot(an, ae)

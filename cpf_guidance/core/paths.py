@@ -408,6 +408,30 @@ class OffsetPath:
         f = 1.0 - self.reference.curvature(gamma) * self.lateral_m
         return (tn * f, te * f)
 
+    def position_derivative(self, gamma: float) -> tuple[tuple[float, float],
+                                                         tuple[float, float]]:
+        """((p_n, p_e), (∂p_n/∂γ, ∂p_e/∂γ)) at γ: :meth:`position` and :meth:`derivative` in one
+        call, bit for bit. For lines and arcs (alone or in a composite) the segment is found
+        once and its tangent (cos χ, sin χ) computed once: their ``derivative`` is exactly
+        that tangent, and a line's position is its start plus γ times it."""
+        ref = self.reference
+        kind = type(ref)
+        if kind is CompositePath:
+            seg, s = ref._locate(gamma)
+        elif kind is Line or kind is Arc:
+            seg, s = ref, gamma
+        else:  # a path of another kind: the two calls
+            return (self.position(gamma), self.derivative(gamma))
+        h = seg.heading(s)
+        ch, sh = math.cos(h), math.sin(h)
+        if type(seg) is Line:
+            n, e = seg.start_n_m + s * ch, seg.start_e_m + s * sh
+        else:
+            n, e = seg.position(s)
+        d = self.lateral_m
+        f = 1.0 - seg.curvature(s) * d
+        return ((n - d * sh, e + d * ch), (ch * f, sh * f))
+
     def heading(self, gamma: float) -> float:
         return self.reference.heading(gamma)
 

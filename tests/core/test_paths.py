@@ -101,3 +101,51 @@ def test_cross_track_sign_and_window():
     # a point 45 m right of the first leg is nearer the first leg than the second
     xt, g = lm.cross_track(250.0, 45.0, 250.0, window_m=300.0)
     assert xt == pytest.approx(45.0) and g == pytest.approx(250.0)
+
+
+class _Wavy:
+    """A path of no built-in type (a reference the offset path reaches only through the
+    Path protocol)."""
+
+    length_m = math.inf
+    closed = False
+
+    def position(self, gamma):
+        return (gamma, 0.0)
+
+    def derivative(self, gamma):
+        return (1.0, 0.0)
+
+    def heading(self, gamma):
+        return 0.0
+
+    def curvature(self, gamma):
+        return 0.0
+
+    def nearest(self, north_m, east_m, hint=0.0, window_m=math.inf):
+        return north_m
+
+
+OFFSETS = {
+    **{f"{name} +25": OffsetPath(PATHS[name], 25.0) for name in (
+        "line", "finite line", "right arc", "circle cw", "racetrack", "lawnmower")},
+    **{f"{name} -35": OffsetPath(PATHS[name], -35.0) for name in (
+        "line", "left arc", "circle ccw", "racetrack ccw", "lawnmower")},
+    "generic reference": OffsetPath(_Wavy(), 12.0),
+}
+
+
+@pytest.mark.parametrize("name", sorted(OFFSETS))
+def test_position_derivative_is_position_and_derivative_bit_for_bit(name):
+    """The one-call form of the guidance's hot path gives exactly (position, derivative),
+    compared as floats with ==, at γ before, inside, across joints of and beyond a path, and
+    over several laps of a closed one."""
+    path = OFFSETS[name]
+    length = path.length_m if math.isfinite(path.length_m) else 1000.0
+    gammas = [-250.0, -1e-9, 0.0, 1e-9, 3.7, length / 3.0, length - 1e-9, length,
+              length + 17.25, 3.5 * length + 0.1]
+    if isinstance(path.reference, CompositePath):
+        gammas += list(path.reference._starts)  # the joints themselves
+    for g in gammas:
+        got = path.position_derivative(g)
+        assert got == (path.position(g), path.derivative(g)), g
