@@ -64,7 +64,7 @@ from dataclasses import dataclass, field
 
 from cpf_guidance.core.agent import Agent, AgentStatus
 from cpf_guidance.core.atmosphere import eas2tas_isa
-from cpf_guidance.core.types import CoordMessage, Outbound, replaced, seconds
+from cpf_guidance.core.types import CoordMessage, Outbound, seconds
 from cpf_guidance.wire import cpfmav
 from cpf_guidance.wire.arduplane import PlaneMode
 from cpf_guidance.wire.codec import (
@@ -249,13 +249,17 @@ class CompanionCore:
         autopilot clock (counted as ``clock_backwards`` on either clock), or a GCS's
         HEARTBEAT (a ground station is not the autopilot)."""
         mid = msg.get_msgId()
-        if mid == cpfmav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
-            last = self._last_step_ms
-            if last is not None and msg.time_boot_ms < last:
-                self.counters.clock_backwards += 1
-                if self.cfg.clock is ClockMode.AUTOPILOT:
-                    return False  # (unix: taken; the guidance holds until the base moves on)
-            self._heard_us = int(msg.time_boot_ms) * 1000
+        slot = _TELEMETRY_SLOT.get(mid)
+        if slot is not None:  # most of what comes: a frame's telemetry
+            if mid == cpfmav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+                last = self._last_step_ms
+                if last is not None and msg.time_boot_ms < last:
+                    self.counters.clock_backwards += 1
+                    if self.cfg.clock is ClockMode.AUTOPILOT:
+                        return False  # (unix: taken; the guidance holds until the base moves on)
+                self._heard_us = int(msg.time_boot_ms) * 1000
+            setattr(self, slot, telemetry_from_mavlink(msg))
+            return True
         if mid == cpfmav.MAVLINK_MSG_ID_HEARTBEAT:
             if msg.type == cpfmav.MAV_TYPE_GCS:
                 return False
@@ -277,10 +281,6 @@ class CompanionCore:
                 self._eas2tas_reported = (r, at)
             else:
                 self.counters.eas2tas_refused += 1
-            return True
-        slot = _TELEMETRY_SLOT.get(mid)
-        if slot is not None:
-            setattr(self, slot, telemetry_from_mavlink(msg))
         return True
 
     @property
@@ -354,9 +354,12 @@ class CompanionCore:
         """Guidance time (µs) of the step :meth:`poll` would run now; None if no frame is
         due or if the due frame runs no guidance (no time base yet, or it did not advance)."""
         ap = self.due_autopilot_us
-        if ap is None:
-            return None
-        t = self.clock.guidance_us(ap)
+        return None if ap is None else self._guidance_us_of(ap)
+
+    def _guidance_us_of(self, autopilot_us: int) -> int | None:
+        """Guidance time (µs) of the due frame at ``autopilot_us``; None if it runs no
+        guidance (no time base yet, or it did not advance)."""
+        t = self.clock.guidance_us(autopilot_us)
         if t is None or (self._last_t_us is not None and t <= self._last_t_us):
             return None
         return t
@@ -375,10 +378,12 @@ class CompanionCore:
         if not self.step_due:
             self._held_news.extend(inbox)
             return None
-        assert self._gpi is not None and self._att is not None and self._hud is not None
-        t_us = self.due_t_us
-        self._last_step_ms = self._gpi.time_boot_ms
-        ap_us = self._gpi.time_boot_ms * 1000
+        gpi = self._gpi
+        assert gpi is not None and self._att is not None and self._hud is not None
+        now_ms = gpi.time_boot_ms
+        ap_us = now_ms * 1000
+        t_us = self._guidance_us_of(ap_us)  # due_t_us, the frame being due
+        self._last_step_ms = now_ms
         if t_us is None:  # no guidance this frame: wait for the time base, never go back
             self._held_news.extend(inbox)
             if not self.clock.known:
@@ -418,17 +423,15 @@ class CompanionCore:
             out = self.agent.reengage(t_s)
         self.state = EngageState.ENGAGED
         self._ever_engaged = True
-        try:
+        ratio = self.eas2tas
+        cfg = self.cfg
+        try:  # VFR_HUD's airspeed is EAS: the estimate's is that times ``ratio``
             est = estimate_from_telemetry(
-                self._gpi, self._att, self._hud, self._wind, self._lpn,
-                origin_lat_deg=self.cfg.origin_lat_deg, origin_lon_deg=self.cfg.origin_lon_deg,
-                origin_alt_m=self.cfg.origin_alt_m)
+                gpi, self._att, self._hud, self._wind, self._lpn,
+                origin_lat_deg=cfg.origin_lat_deg, origin_lon_deg=cfg.origin_lon_deg,
+                origin_alt_m=cfg.origin_alt_m, eas2tas=ratio)
         except (ValueError, OverflowError):  # e.g. an infinite wind direction
             est = None
-        ratio = self.eas2tas
-        if est is not None:
-            est = replaced(est, airspeed_mps=est.airspeed_mps * ratio,  # VFR_HUD is EAS
-                           eas2tas=ratio)
         if est is None or not _finite_estimate(est):
             # never fly on NaN: hold, say nothing (the autopilot lapses to loiter in 3 s)
             self.counters.invalid_telemetry += 1
@@ -438,12 +441,11 @@ class CompanionCore:
             self.counters.invalid_telemetry += 1
             return CompanionStep(t_us, (), tuple(out + more), None, self.state, ap_us)
         out += more
-        ts, tc = self.cfg.target_system, self.cfg.autopilot_component_id
-        to_ap.append(set_attitude_target_roll(cmd.roll_rad, self._gpi.time_boot_ms, ts, tc))
+        ts, tc = cfg.target_system, cfg.autopilot_component_id
+        to_ap.append(set_attitude_target_roll(cmd.roll_rad, now_ms, ts, tc))
         self.counters.roll_commands += 1
-        air = round(cmd.airspeed_mps / ratio / self.cfg.airspeed_step_mps) \
-            * self.cfg.airspeed_step_mps  # GUIDED_CHANGE_SPEED takes EAS
-        now_ms = self._gpi.time_boot_ms
+        air = round(cmd.airspeed_mps / ratio / cfg.airspeed_step_mps) \
+            * cfg.airspeed_step_mps  # GUIDED_CHANGE_SPEED takes EAS
         if air != self._sent_airspeed or self._speed.retry_due(now_ms):
             again = air == self._sent_airspeed and self._speed.pending > 0
             if again:
@@ -452,8 +454,8 @@ class CompanionCore:
             self._sent_airspeed = air
             self._speed.sent(now_ms, again)
             self.counters.speed_commands += 1
-        alt = self.cfg.origin_alt_m + round(cmd.altitude_m / self.cfg.altitude_step_m) \
-            * self.cfg.altitude_step_m
+        alt = cfg.origin_alt_m + round(cmd.altitude_m / cfg.altitude_step_m) \
+            * cfg.altitude_step_m
         if alt != self._sent_altitude:
             to_ap.append(guided_change_altitude(alt, ts, tc, frame=cpfmav.MAV_FRAME_GLOBAL))
             self._sent_altitude = alt

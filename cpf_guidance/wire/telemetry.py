@@ -328,6 +328,7 @@ def estimate_from_telemetry(
     origin_lat_deg: float,
     origin_lon_deg: float,
     origin_alt_m: float,
+    eas2tas: float | None = None,
 ) -> VehicleEstimate:
     """What the guidance knows of its aircraft, from telemetry, in the mission's local frame.
 
@@ -335,7 +336,10 @@ def estimate_from_telemetry(
     position from its lat/lon/alt about the origin (``origin_alt_m`` AMSL); ground velocity
     from LOCAL_POSITION_NED (float32) when given, else from GLOBAL_POSITION_INT (cm/s);
     airspeed from VFR_HUD; roll and yaw from ATTITUDE; horizontal wind from WIND (zero when
-    None), with the 3-D speed reduced to its horizontal part.
+    None), with the 3-D speed reduced to its horizontal part. ``eas2tas`` given: VFR_HUD's
+    airspeed is equivalent airspeed (ArduPlane's), the estimate's true airspeed is it times
+    ``eas2tas``, and the estimate carries that ratio; None: VFR_HUD's airspeed as it is, the
+    ratio 1.
     """
     north_m, east_m, _ = tangent_plane(origin_lat_deg, origin_lon_deg, origin_alt_m
                                        ).geodetic_to_local(position.lat * 1e-7,
@@ -357,9 +361,10 @@ def estimate_from_telemetry(
         alt_m=position.alt / 1000.0 - origin_alt_m,
         vn_mps=vn,
         ve_mps=ve,
-        airspeed_mps=vfr_hud.airspeed,
+        airspeed_mps=vfr_hud.airspeed if eas2tas is None else vfr_hud.airspeed * eas2tas,
         roll_rad=attitude.roll,
         yaw_rad=attitude.yaw,
         wind_n_mps=wind_n,
         wind_e_mps=wind_e,
+        eas2tas=1.0 if eas2tas is None else eas2tas,
     )
