@@ -342,7 +342,7 @@ class LinkCodec:
         fast = self.signing is None and _fast.AVAILABLE
         known, unpack, frame_error = cpfmav.mavlink_map, _fast.unpack_unsigned, _fast.FrameError
         while i < n:
-            if fast and data[i] == _V2 and data[i + 2:i + 3] == b"\x00":
+            if fast and data[i] == _V2 and i + 2 < n and data[i + 2] == 0:
                 end = i + _V2_OVERHEAD + data[i + 1]
                 if end <= n:
                     msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)

@@ -160,7 +160,9 @@ def unpack_unsigned(frame: bytes, msgid: int) -> cpfmav.MAVLink_message:
     except struct.error:
         raise FrameError(False) from None
     if plan.orders is not None:
-        tlist = list(plan.orders(t))
+        tlist = plan.orders(t)  # a tuple: a list only where char fields are stripped
+        if plan.chars:
+            tlist = list(tlist)
     else:
         tlist = []
         for tip, n in plan.arrays:
