@@ -154,6 +154,7 @@ class Coordinator:
         self.p = params
         self.views: dict[int, NeighbourView] = {}
         self._view_ids: tuple[int, ...] = ()  # sorted keys of views (set by start() only)
+        self._views_by_id: tuple[NeighbourView, ...] = ()  # views[j] for j in _view_ids
         self.counters = CoordinationCounters()
         self.events: list[EventRecord] = []
         self.started = False
@@ -196,9 +197,11 @@ class Coordinator:
     def q_of_theta(self, t_s: float, th: float) -> float:
         """:meth:`q` for a caller that has θ_i(t) = :meth:`theta` already."""
         vd = self.p.vd_mps
-        views = self.views
-        return sum([th - (v.theta_m + (vd + v.vr_mps) * (t_s - v.stamp_s))
-                    for j in self._view_ids if (v := views[j]).active and v.known])
+        q = 0  # summed from the left from 0, as sum() does (the same float additions)
+        for v in self._views_by_id:
+            if v.active and v.known:
+                q += th - (v.theta_m + (vd + v.vr_mps) * (t_s - v.stamp_s))
+        return q
 
     def xi(self) -> float:
         """ξ_i = Σ_j (v_r,i − v_r,j): the slope of q_i until the next change of knowledge."""
@@ -219,6 +222,7 @@ class Coordinator:
             else:
                 self.views[j] = NeighbourView(0.0, 0.0, t_s, heard_s=t_s, known=False)
         self._view_ids = tuple(sorted(self.views))
+        self._views_by_id = tuple(self.views[j] for j in self._view_ids)
         for msg in sorted(inbox, key=inbox_order):
             self._receive(t_s, msg)
         self._event(t_s, MessageKind.EVENT | MessageKind.INITIAL)

@@ -389,6 +389,16 @@ class OffsetPath:
                 f"lateral offset {self.lateral_m:g} m lies inside a turn of the reference path "
                 f"(1 − κ·d reaches {m:.3g}; the turn radius must exceed the offset)"
             )
+        # on a line everything but γ·t is constant: the tangent (cos χ, sin χ), d·n and
+        # ∂p/∂γ = t (1 − 0·d), computed once, each with the operations of the general case
+        line = None
+        ref = self.reference
+        if type(ref) is Line:
+            ch, sh = math.cos(ref.heading_rad), math.sin(ref.heading_rad)
+            d = self.lateral_m
+            f = 1.0 - ref.curvature(0.0) * d
+            line = (ref.start_n_m, ref.start_e_m, ch, sh, d * sh, d * ch, (ch * f, sh * f))
+        object.__setattr__(self, "_line", line)
 
     @property
     def length_m(self) -> float:
@@ -414,6 +424,10 @@ class OffsetPath:
         call, bit for bit. For lines and arcs (alone or in a composite) the segment is found
         once and its tangent (cos χ, sin χ) computed once: their ``derivative`` is exactly
         that tangent, and a line's position is its start plus γ times it."""
+        line = self._line  # type: ignore[attr-defined]
+        if line is not None:
+            n0, e0, ch, sh, dsh, dch, dpd = line
+            return ((n0 + gamma * ch - dsh, e0 + gamma * sh + dch), dpd)
         ref = self.reference
         kind = type(ref)
         if kind is CompositePath:
