@@ -116,6 +116,9 @@ class AgentStatus:
         return obj
 
 
+_make_status = AgentStatus.make
+
+
 class Agent:
     """Thin stateful runner around the pure laws; see the module docstring."""
 
@@ -243,7 +246,7 @@ class Agent:
         theta = gamma - self._along_m  # c.theta(t_s), from this γ
         q = c.q_of_theta(t_s, theta)
         cp = c.p
-        self.status = AgentStatus.make(
+        self.status = _make_status(
             t_s, gamma, theta, vr, q, c.q_ref, cp.beta * abs(q) + cp.mu_m, e1, e2, v_f,
             omega, roll_c, air_c, roll_sat, air_sat, counters.events > events_before)
         return AutopilotCommand(roll_c, air_c, self._altitude_m), out

@@ -253,7 +253,10 @@ class Coordinator:
         whether an event is due, and return the messages to send."""
         if not self.started:
             raise RuntimeError("Coordinator.start() must be called before step()")
-        self._advance_clock(t_s)
+        if self._vr_capped:
+            self._advance_clock(t_s)
+        else:  # no saturation time to accumulate
+            self._t_last = t_s
         if inbox:
             for msg in sorted(inbox, key=inbox_order):
                 self._receive(t_s, msg)
@@ -315,14 +318,17 @@ class Coordinator:
         return self._rule_time
 
     def _due(self, t_s: float) -> bool:
-        if self.p.mode is Mode.PERIODIC:
+        p = self.p
+        mode = p.mode
+        if mode is Mode.PERIODIC:
             return True
         since = t_s - self.t_k
-        if since >= self.p.refresh_s - TIME_TOL_S:
+        if since >= p.refresh_s - TIME_TOL_S:
             return True
-        if since < self.p.lower_bound_s - TIME_TOL_S:
-            if self.p.mode is Mode.SELF:
-                self._scheduled_rule_time(t_s)  # keep the schedule current
+        if mode is Mode.SELF:  # the schedule kept current inside the lower bound too
+            rule_time = self._scheduled_rule_time(t_s)
+            return since >= p.lower_bound_s - TIME_TOL_S and t_s >= rule_time - TIME_TOL_S
+        if since < p.lower_bound_s - TIME_TOL_S:
             return False
         return self._rule_due(t_s)
 

@@ -129,8 +129,9 @@ class MessageGuard:
             nums += [msg.theta_m, msg.vr_mps]
         if isinstance(msg, CoordUpdate):
             nums.append(msg.q_m)
-        if not all(math.isfinite(x) for x in nums):
-            return RejectReason.NOT_FINITE
+        for x in nums:
+            if not math.isfinite(x):
+                return RejectReason.NOT_FINITE
         lim = self.limits
         if isinstance(msg, (CoordUpdate, StateReply)):
             if abs(msg.vr_mps) > lim.vr_max_mps or not self.theta_possible(msg, now_s, own):
