@@ -235,6 +235,23 @@ def test_in_process_and_wire_estimates_are_bit_identical():
     assert wire == direct
 
 
+@pytest.mark.parametrize("ratio", [1.0, 1.0123456789, 1.37, 0.999])
+def test_estimate_with_eas2tas_is_the_estimate_with_its_airspeed_scaled(ratio):
+    """estimate_from_telemetry(eas2tas=r) is, field for field and bit for bit, the plain
+    estimate with airspeed · r and the ratio r (what a companion flies on: VFR_HUD is EAS)."""
+    from cpf_guidance.core.types import replaced
+
+    frame = quantize(make_state(t_us=123_456_000, lat_deg=47.4, lon_deg=8.55, vn_mps=17.1,
+                                ve_mps=-9.9, airspeed_mps=19.9, wind_n_mps=2.0,
+                                wind_e_mps=-1.0))
+    args = (frame.global_position_int, frame.attitude, frame.vfr_hud, frame.wind,
+            frame.local_position_ned)
+    kw = dict(origin_lat_deg=ORIGIN[0], origin_lon_deg=ORIGIN[1], origin_alt_m=ORIGIN[2])
+    plain = estimate_from_telemetry(*args, **kw)
+    assert plain.eas2tas == 1.0 and plain.airspeed_mps is frame.vfr_hud.airspeed
+    scaled = estimate_from_telemetry(*args, **kw, eas2tas=ratio)
+    assert scaled == replaced(plain, airspeed_mps=plain.airspeed_mps * ratio, eas2tas=ratio)
+
 
 def test_replaced_is_dataclasses_replace():
     from dataclasses import fields, replace
