@@ -20,6 +20,8 @@ import operator
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
+from cpf_guidance.core.frozen import builder
+
 __all__ = [
     "seconds",
     "micros",
@@ -56,30 +58,38 @@ def micros(t_s: float) -> int:
 
 
 _D = TypeVar("_D")
-_REPLACE_PLANS: dict[type, tuple[operator.attrgetter, dict[str, int]] | None] = {}
+_REPLACE_PLANS: dict[type, tuple[operator.attrgetter, dict[str, int], Any] | None] = {}
 
 
 def replaced(obj: _D, **changes: Any) -> _D:
     """``dataclasses.replace(obj, **changes)``, without its walk over the fields' metadata on
     every call (the hot paths replace a field or two of a 10- or 22-field state per aircraft
     and frame): the fields' values read by one ``attrgetter``, the changes put in by index,
-    the class called with them in field order. A dataclass with a non-``init`` field takes
-    ``dataclasses.replace`` itself."""
+    the class called with them in field order (a frozen slotted one through
+    :func:`cpf_guidance.core.frozen.builder`, the same object for less). A dataclass with a
+    non-``init`` field takes ``dataclasses.replace`` itself."""
     cls = type(obj)
     plan = _REPLACE_PLANS.get(cls, False)
     if plan is False:
         fs = dataclasses.fields(cls)  # type: ignore[arg-type]
         names = tuple(f.name for f in fs)
         plan = _REPLACE_PLANS[cls] = (operator.attrgetter(*names),
-                                      {n: i for i, n in enumerate(names)}) \
+                                      {n: i for i, n in enumerate(names)}, _maker(cls)) \
             if len(names) > 1 and all(f.init for f in fs) else None
     if plan is None:
         return dataclasses.replace(obj, **changes)  # type: ignore[type-var]
-    get, index = plan
+    get, index, make = plan
     values = list(get(obj))
     for name, value in changes.items():
         values[index[name]] = value
-    return cls(*values)
+    return make(*values)
+
+
+def _maker(cls: type) -> Any:
+    try:
+        return builder(cls)
+    except TypeError:  # not frozen and slotted, or checked in __post_init__: the class
+        return cls
 
 
 @dataclass(frozen=True, slots=True)

@@ -36,7 +36,7 @@ from dataclasses import replace
 from typing import Iterable
 
 from cpf_guidance.core.atmosphere import eas2tas_isa
-from cpf_guidance.core.types import G_MPS2, AutopilotCommand, replaced
+from cpf_guidance.core.types import G_MPS2, AutopilotCommand
 from cpf_guidance.vehicles.base import Vehicle
 from cpf_guidance.vehicles.estimation import TelemetryEstimator, noise_from_mission
 from cpf_guidance.wire import cpfmav
@@ -80,10 +80,12 @@ class StandIn:
                 raise RuntimeError(f"aircraft {self.aircraft_id}: vehicle is at "
                                    f"{truth.t_us} µs, stand-in asked for {t_us} µs")
             self._eas2tas = eas2tas_isa(truth.alt_msl_m)
-            sensed = self.estimator(replaced(
-                truth, airspeed_mps=truth.airspeed_mps / self._eas2tas))
-            self._sensed = sensed if not self.boot_us else replaced(
-                sensed, t_us=sensed.t_us + self.boot_us)
+            eas = truth.airspeed_mps / self._eas2tas
+            if self.boot_us:
+                self._sensed = self.estimator(truth, airspeed_mps=eas,
+                                              t_us=truth.t_us + self.boot_us)
+            else:
+                self._sensed = self.estimator(truth, airspeed_mps=eas)
             self._sensed_t_us = t_us
         return self._sensed
 

@@ -53,20 +53,21 @@ class DelayLine:
         return self._buf[0]
 
 
-def _draw_errors(s: NoiseSpec, truth, rng: np.random.Generator) -> dict:
+def _draw_errors(s: NoiseSpec, north_m: float, east_m: float, vn_mps: float, ve_mps: float,
+                 roll_rad: float, airspeed_mps: float, rng: np.random.Generator
+                 ) -> tuple[float, float, float, float, float, float]:
     """The one error model of both estimators, for one frame: six standard normals drawn in
     this order (north, east, v_n, v_e, roll, airspeed); the position error is one offset,
-    bias plus noise, added to north/east (``north_m``/``east_m`` of the result), and the
-    velocity, roll and airspeed errors are added to ``truth``'s."""
+    bias plus noise, added to north/east, and the velocity, roll and airspeed errors are
+    added to the given values. Returns the six values with their errors, in that order
+    (the airspeed floored at 0)."""
     n = rng.standard_normal(6).tolist()  # Python floats: the same values, faster
-    return dict(
-        north_m=truth.north_m + (s.bias_n_m + s.position_m * n[0]),
-        east_m=truth.east_m + (s.bias_e_m + s.position_m * n[1]),
-        vn_mps=truth.vn_mps + s.velocity_mps * n[2],
-        ve_mps=truth.ve_mps + s.velocity_mps * n[3],
-        roll_rad=truth.roll_rad + s.attitude_rad * n[4],
-        airspeed_mps=max(truth.airspeed_mps + s.airspeed_mps * n[5], 0.0),
-    )
+    return (north_m + (s.bias_n_m + s.position_m * n[0]),
+            east_m + (s.bias_e_m + s.position_m * n[1]),
+            vn_mps + s.velocity_mps * n[2],
+            ve_mps + s.velocity_mps * n[3],
+            roll_rad + s.attitude_rad * n[4],
+            max(airspeed_mps + s.airspeed_mps * n[5], 0.0))
 
 
 class Estimator:
@@ -81,7 +82,11 @@ class Estimator:
         s = self.spec
         if s.zero:
             return truth
-        est = replaced(truth, **_draw_errors(s, truth, self.rng))
+        n, e, vn, ve, roll, air = _draw_errors(s, truth.north_m, truth.east_m, truth.vn_mps,
+                                               truth.ve_mps, truth.roll_rad,
+                                               truth.airspeed_mps, self.rng)
+        est = replaced(truth, north_m=n, east_m=e, vn_mps=vn, ve_mps=ve, roll_rad=roll,
+                       airspeed_mps=air)
         # a delayed solution keeps the current time stamp (the guidance cannot tell)
         return replaced(self._delay(est), t_s=truth.t_s) if self._delay.frames else est
 
@@ -97,17 +102,28 @@ class TelemetryEstimator:
         self.spec = spec
         self.rng = rng
         self.origin = (origin_lat_deg, origin_lon_deg, origin_alt_m)
+        self._plane = tangent_plane(*self.origin)
         self._delay = DelayLine(spec.delay_s, frame_s)
 
-    def __call__(self, truth):
+    def __call__(self, truth, **sensor):
+        """The estimate of ``truth`` for this frame. ``sensor``: fields the autopilot's own
+        sensors give in place of the truth's (its airspeed, its clock's ``t_us``), put in
+        before the errors are added; the result is the one of the errors applied to
+        ``replaced(truth, **sensor)``, built once. A delayed estimate carries this frame's
+        ``t_us``."""
         s = self.spec
         if s.zero:
-            return truth
-        err = _draw_errors(s, truth, self.rng)
-        lat, lon, _ = tangent_plane(*self.origin).local_to_geodetic(err["north_m"],
-                                                                    err["east_m"], 0.0)
-        est = replaced(truth, lat_deg=lat, lon_deg=lon, **err)
-        return replaced(self._delay(est), t_us=truth.t_us) if self._delay.frames else est
+            return replaced(truth, **sensor) if sensor else truth
+        n, e, vn, ve, roll, air = _draw_errors(
+            s, truth.north_m, truth.east_m, truth.vn_mps, truth.ve_mps, truth.roll_rad,
+            sensor.get("airspeed_mps", truth.airspeed_mps), self.rng)
+        lat, lon, _ = self._plane.local_to_geodetic(n, e, 0.0)
+        est = replaced(truth, **{**sensor, "lat_deg": lat, "lon_deg": lon, "north_m": n,
+                                 "east_m": e, "vn_mps": vn, "ve_mps": ve, "roll_rad": roll,
+                                 "airspeed_mps": air})
+        if not self._delay.frames:
+            return est
+        return replaced(self._delay(est), t_us=sensor.get("t_us", truth.t_us))
 
 
 def noise_from_mission(noise) -> NoiseSpec:

@@ -30,6 +30,7 @@ from pathlib import Path
 import jsbsim
 import numpy as np
 
+from cpf_guidance.core.frozen import builder
 from cpf_guidance.core.types import course_over_ground_rad
 from cpf_guidance.resources import aircraft_root
 from cpf_guidance.mission.airframes import AirframeSpec, InnerLoopGains, ModelSource
@@ -162,6 +163,9 @@ class AircraftState:
     def course_rad(self) -> float:
         """Course over ground, rad from North; the heading when nearly stationary."""
         return course_over_ground_rad(self.vn_mps, self.ve_mps, self.yaw_rad)
+
+
+_new_state = builder(AircraftState)  # AircraftState(...) without the frozen __init__'s cost
 
 
 # Inner-loop gains -> JSBSim properties of cpf_inner_loops.xml
@@ -525,7 +529,7 @@ class JsbsimAircraft:
         we_l = self._n_we.get_double_value() * FT
         yaw = math.remainder(self._n_psi.get_double_value() + math.atan2(m10, m00),
                              math.tau)
-        return AircraftState(
+        return _new_state(
             t_s=self._n_time.get_double_value(),
             lat_deg=lat, lon_deg=lon, alt_m=alt, north_m=north, east_m=east,
             vn_mps=m00 * vn_l + m01 * ve_l,

@@ -40,6 +40,7 @@ from cpf_guidance.core.types import AutopilotCommand, VehicleEstimate, seconds
 from cpf_guidance.vehicles.estimation import Estimator, noise_from_mission
 from cpf_guidance.core.geodesy import GeodeticOrigin, StartState
 from cpf_guidance.wire.telemetry import TelemetryInput
+from cpf_guidance.core.frozen import builder
 from cpf_guidance.mission import Mission, airframe_spec
 from cpf_guidance.seeding import int_seed, rng
 from cpf_guidance.mission.airframes import AirframeSpec
@@ -118,6 +119,9 @@ class JsbsimEnvironment:
             wind_ramp_s=mission.model.jsbsim.wind_ramp_s,
             turbulence=t.model, severity=t.severity, windspeed_20ft_mps=t.windspeed_20ft_mps,
             gusts=gusts, wind_estimate_tau_s=mission.model.jsbsim.wind_estimate_tau_s)
+
+
+_new_input = builder(TelemetryInput)  # TelemetryInput(...) without the frozen __init__'s cost
 
 
 class JsbsimVehicle:
@@ -283,7 +287,7 @@ class JsbsimVehicle:
         :attr:`t_us`; the wind is the autopilot's estimate (module docstring)."""
         s = self._state
         wn, we, wd = self._wind_est
-        return TelemetryInput(
+        return _new_input(
             t_us=self.t_us, lat_deg=s.lat_deg, lon_deg=s.lon_deg,
             alt_msl_m=origin_alt_m + s.alt_m, rel_alt_m=s.alt_m,
             vn_mps=s.vn_mps, ve_mps=s.ve_mps, vd_mps=s.vd_mps,
