@@ -104,9 +104,10 @@ def pack_unsigned(msg: cpfmav.MAVLink_message, seq: int, src_system: int,
     body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 truncation, at least 1 byte
     mid = plan.mid
     n = len(body)
-    header = _HEADER.pack(253, n, 0, 0, seq, src_system, src_component, mid & 0xFFFF, mid >> 16)
-    crc = _crc16(plan.crc_extra, _crc16(body, _crc16(header[1:], 0xFFFF)))
-    frame = header + body + _CRC.pack(crc)
+    frame = _HEADER.pack(253, n, 0, 0, seq, src_system, src_component, mid & 0xFFFF,
+                         mid >> 16) + body
+    crc = _crc16(frame[1:] + plan.crc_extra, 0xFFFF)  # one pass: header, payload, CRC_EXTRA
+    frame += _CRC.pack(crc)
     msg._header = _Header(mid, 0, 0, n, seq, src_system, src_component)
     msg._payload = body
     msg._msgbuf = bytearray(frame)

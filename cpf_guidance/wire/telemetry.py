@@ -41,6 +41,7 @@ import math
 import struct
 from dataclasses import dataclass
 
+from cpf_guidance.core.frozen import builder
 from cpf_guidance.core.types import VehicleEstimate, seconds
 from cpf_guidance.core.geodesy import tangent_plane
 
@@ -274,6 +275,12 @@ def _f32_all(packer: struct.Struct, values: tuple[float, ...]) -> tuple[float, .
         return tuple(f32(v) for v in values)
 
 
+# the field sets built without the frozen __init__'s cost (the same objects)
+_new_gpi, _new_lpn, _new_att, _new_hud, _new_wind, _new_systime, _new_frame = (
+    builder(c) for c in (GlobalPositionInt, LocalPositionNed, Attitude, VfrHud, Wind,
+                         SystemTime, TelemetryFrame))
+
+
 def quantize(state: TelemetryInput, unix_epoch_us: int | None = None) -> TelemetryFrame:
     """The telemetry an ArduPlane-like autopilot sends for ``state`` (see the module table).
 
@@ -298,7 +305,7 @@ def quantize(state: TelemetryInput, unix_epoch_us: int | None = None) -> Telemet
         math.sqrt(wn * wn + we * we + wd * wd), wd))
     rel_mm, vx_cm, vy_cm, vz_cm = _f32_all(_F32_STAGE2, (
         rel32 * 1000.0, vn32 * 100.0, ve32 * 100.0, vd32 * 100.0))
-    gpi = GlobalPositionInt(
+    gpi = _new_gpi(
         boot_ms,
         _trunc_int(round(state.lat_deg * 1e7), *_I32),
         _trunc_int(round(state.lon_deg * 1e7), *_I32),
@@ -309,13 +316,13 @@ def quantize(state: TelemetryInput, unix_epoch_us: int | None = None) -> Telemet
         _trunc_int(vz_cm, *_I16),
         yaw_cd,
     )
-    lpn = LocalPositionNed(boot_ms, x32, y32, z32, vn32, ve32, vd32)
-    att = Attitude(boot_ms, roll32, pitch32, yaw32, p32, q32, r32)
-    hud = VfrHud(air32, gs32, (yaw_cd // 100) % 360,
+    lpn = _new_lpn(boot_ms, x32, y32, z32, vn32, ve32, vd32)
+    att = _new_att(boot_ms, roll32, pitch32, yaw32, p32, q32, r32)
+    hud = _new_hud(air32, gs32, (yaw_cd // 100) % 360,
                  _trunc_int(state.throttle_frac * 100.0, 0, 100), alt32, climb32)
-    wind = Wind(wdir32, wspd32, wz32)
-    systime = SystemTime(0 if unix_epoch_us is None else unix_epoch_us + state.t_us, boot_ms)
-    return TelemetryFrame(gpi, lpn, att, hud, wind, systime)
+    wind = _new_wind(wdir32, wspd32, wz32)
+    systime = _new_systime(0 if unix_epoch_us is None else unix_epoch_us + state.t_us, boot_ms)
+    return _new_frame(gpi, lpn, att, hud, wind, systime)
 
 
 def estimate_from_telemetry(
