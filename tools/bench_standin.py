@@ -4,8 +4,9 @@
 The default mission's aircraft (JSBSim cpfuav, its inner loops, the mission's noise), each
 behind its stand-in (:func:`cpf_guidance.standin.aircraft.build_standin`) with the stream
 rates a companion asks for, flown ``--seconds`` of simulated time frame by frame with a
-constant SET_ATTITUDE_TARGET from its companion. Per frame and aircraft it times, with
-``time.perf_counter`` around each call (no profiler):
+constant SET_ATTITUDE_TARGET from its companion. Per frame and aircraft it times each call
+(no profiler) in CPU time of the benchmark's thread (``time.thread_time``: the time other
+processes of a busy machine take from it is not counted):
 
 - ``telemetry``: :meth:`StandIn.telemetry` (truth read, estimation errors, quantize, the
   message objects due);
@@ -20,8 +21,8 @@ constant SET_ATTITUDE_TARGET from its companion. Per frame and aircraft it times
 
 It prints µs per aircraft-frame for each stage and each stage's ratio to ``bare``, the best
 (lowest) of ``--repeats`` runs, each figure on its own (a busy machine only ever adds time).
-Ratios are what carry across machines. This is a benchmark: it reads the wall clock, which no
-simulation code does. Usage::
+Ratios are what carry across machines. This is a benchmark: it reads a clock, which no simulation
+code does. Usage::
 
     python tools/bench_standin.py [--seconds 30] [--repeats 3]
 """
@@ -74,7 +75,7 @@ def run_once(seconds: float, tmp: Path) -> dict[str, float]:
         hosts.append((standin, down, tlog, rec, up, floor[aid].aircraft.fdm.run))
     acc = dict.fromkeys(STAGES, 0.0)
     n_frames = int(round(seconds * 1_000_000 / frame_us))
-    clock = time.perf_counter
+    clock = time.thread_time
     for k in range(n_frames):
         t_us = k * frame_us
         for standin, codec, tlog, rec, up, bare in hosts:

@@ -72,6 +72,12 @@ class TelemetrySchedule:
         self.params = params
         self._intervals_us: dict[int, int] = dict(params.default_intervals_us)
         self._next_due_us: dict[int, int] = {mid: t0_us for mid in self._intervals_us}
+        self._earliest_us = self._earliest()
+
+    def _earliest(self) -> int | None:
+        """The earliest next-due time of a stream that is on (None: every stream off)."""
+        due = [self._next_due_us[m] for m, i in self._intervals_us.items() if i > 0]
+        return min(due) if due else None
 
     def interval_us(self, message_id: int) -> int:
         """Current stream interval of a message in µs (0: off)."""
@@ -105,6 +111,7 @@ class TelemetrySchedule:
             interval_ms = interval_us // 1000
         self._intervals_us[message_id] = interval_ms * 1000
         self._next_due_us[message_id] = t_us
+        self._earliest_us = self._earliest()
         return True
 
     def message(self, message_id: int, state: TelemetryInput, mode: PlaneMode, armed: bool,
@@ -120,6 +127,9 @@ class TelemetrySchedule:
             ) -> list[cpfmav.MAVLink_message]:
         """The messages due at ``t_us``, in :data:`STREAMABLE_MESSAGE_IDS` order; each
         sent one is next due an interval later."""
+        earliest = self._earliest_us
+        if earliest is None or t_us < earliest:
+            return []  # nothing due (the common case of a second step at one instant)
         out = []
         frame = None
         for mid in STREAMABLE_MESSAGE_IDS:
@@ -134,4 +144,5 @@ class TelemetrySchedule:
             out.append(self.message(mid, state, mode, armed, frame))
             due += interval
             self._next_due_us[mid] = due if due > t_us else t_us + interval
+        self._earliest_us = self._earliest()
         return out
