@@ -44,3 +44,15 @@ def test_both_estimators_draw_the_same_errors():
         assert (n, e) == pytest.approx((ea.north_m - t.north_m, ea.east_m), abs=1e-6)
         assert eb.vn_mps == pytest.approx(ea.vn_mps, abs=1e-12)
     assert not math.isclose(ea.east_m, 0.0)
+
+
+def test_block_draws_are_the_per_frame_draws():
+    """NormalDraws gives each frame the six normals of one standard_normal(6) call, across
+    several blocks, bit for bit."""
+    from cpf_guidance.seeding import rng
+    from cpf_guidance.vehicles.estimation import NormalDraws
+
+    per_frame, draws = rng(11, 2, "estimation"), NormalDraws(rng(11, 2, "estimation"))
+    frames = 3 * NormalDraws.BLOCK_FRAMES + 5
+    for _ in range(frames):
+        assert draws.six() == per_frame.standard_normal(6).tolist()

@@ -30,6 +30,7 @@ import enum
 import math
 from dataclasses import dataclass
 
+from cpf_guidance.core.frozen import builder
 from cpf_guidance.core.geodesy import tangent_plane
 from cpf_guidance.core.types import G_MPS2
 from cpf_guidance.standin.params import LapseLoiter, PlaneParams
@@ -139,6 +140,9 @@ class VehicleDemand:
             self.loiter.clockwise,
             roll_limit_rad,
         )
+
+
+_new_demand = builder(VehicleDemand)  # VehicleDemand(...) without the frozen __init__'s cost
 
 
 def base_mode(mode: PlaneMode, armed: bool, stick_mixing: bool = True) -> int:
@@ -360,7 +364,7 @@ class ModeLogic:
             pitch = self._fresh(self._forced_pitch, t_us)
             throttle = self._fresh(self._forced_throttle, t_us)
             if roll is not None:
-                return VehicleDemand(
+                return _new_demand(
                     mode,
                     DemandSource.COMPANION,
                     roll,
@@ -376,13 +380,13 @@ class ModeLogic:
                 self._nav_point = (state.lat_deg, state.lon_deg, self._nav_point[2])
                 self._forced_roll = None
         elif mode in WINGS_LEVEL_MODES:
-            return VehicleDemand(
+            return _new_demand(
                 mode, DemandSource.WINGS_LEVEL, 0.0, None, self._airspeed_target_mps, alt
             )
         loiter = LoiterTarget(
             self._nav_point[0], self._nav_point[1], self._nav_radius_m, self._nav_clockwise
         )
-        return VehicleDemand(
+        return _new_demand(
             mode,
             DemandSource.LOITER,
             None,

@@ -19,7 +19,7 @@ import numpy as np
 from cpf_guidance.core.types import VehicleEstimate, replaced
 from cpf_guidance.core.geodesy import tangent_plane
 
-__all__ = ["NoiseSpec", "Estimator", "TelemetryEstimator", "noise_from_mission"]
+__all__ = ["NoiseSpec", "NormalDraws", "Estimator", "TelemetryEstimator", "noise_from_mission"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,15 +53,41 @@ class DelayLine:
         return self._buf[0]
 
 
+class NormalDraws:
+    """Standard normals of a generator, six per frame, drawn a block of frames at a time.
+
+    ``Generator.standard_normal`` fills an array value after value from the bit generator,
+    so ``standard_normal(6 * k)`` is, value for value, ``k`` calls of ``standard_normal(6)``
+    (a test checks it): the frames get the same numbers as with one draw each, for one
+    numpy call per :data:`BLOCK_FRAMES` frames. The generator is this object's alone (the
+    block draws ahead of the frames)."""
+
+    BLOCK_FRAMES = 64
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self._block: list[float] = []
+        self._i = 0
+
+    def six(self) -> list[float]:
+        """The next frame's six standard normals (Python floats)."""
+        i = self._i
+        if i >= len(self._block):
+            self._block = self.rng.standard_normal(6 * self.BLOCK_FRAMES).tolist()
+            i = 0
+        self._i = i + 6
+        return self._block[i:i + 6]
+
+
 def _draw_errors(s: NoiseSpec, north_m: float, east_m: float, vn_mps: float, ve_mps: float,
-                 roll_rad: float, airspeed_mps: float, rng: np.random.Generator
+                 roll_rad: float, airspeed_mps: float, draws: NormalDraws
                  ) -> tuple[float, float, float, float, float, float]:
     """The one error model of both estimators, for one frame: six standard normals drawn in
     this order (north, east, v_n, v_e, roll, airspeed); the position error is one offset,
     bias plus noise, added to north/east, and the velocity, roll and airspeed errors are
     added to the given values. Returns the six values with their errors, in that order
     (the airspeed floored at 0)."""
-    n = rng.standard_normal(6).tolist()  # Python floats: the same values, faster
+    n = draws.six()
     return (north_m + (s.bias_n_m + s.position_m * n[0]),
             east_m + (s.bias_e_m + s.position_m * n[1]),
             vn_mps + s.velocity_mps * n[2],
@@ -76,6 +102,7 @@ class Estimator:
     def __init__(self, spec: NoiseSpec, rng: np.random.Generator, frame_s: float) -> None:
         self.spec = spec
         self.rng = rng
+        self._draws = NormalDraws(rng)
         self._delay = DelayLine(spec.delay_s, frame_s)
 
     def __call__(self, truth: VehicleEstimate) -> VehicleEstimate:
@@ -84,7 +111,7 @@ class Estimator:
             return truth
         n, e, vn, ve, roll, air = _draw_errors(s, truth.north_m, truth.east_m, truth.vn_mps,
                                                truth.ve_mps, truth.roll_rad,
-                                               truth.airspeed_mps, self.rng)
+                                               truth.airspeed_mps, self._draws)
         est = replaced(truth, north_m=n, east_m=e, vn_mps=vn, ve_mps=ve, roll_rad=roll,
                        airspeed_mps=air)
         # a delayed solution keeps the current time stamp (the guidance cannot tell)
@@ -101,6 +128,7 @@ class TelemetryEstimator:
                  origin_lat_deg: float, origin_lon_deg: float, origin_alt_m: float) -> None:
         self.spec = spec
         self.rng = rng
+        self._draws = NormalDraws(rng)
         self.origin = (origin_lat_deg, origin_lon_deg, origin_alt_m)
         self._plane = tangent_plane(*self.origin)
         self._delay = DelayLine(spec.delay_s, frame_s)
@@ -116,7 +144,7 @@ class TelemetryEstimator:
             return replaced(truth, **sensor) if sensor else truth
         n, e, vn, ve, roll, air = _draw_errors(
             s, truth.north_m, truth.east_m, truth.vn_mps, truth.ve_mps, truth.roll_rad,
-            sensor.get("airspeed_mps", truth.airspeed_mps), self.rng)
+            sensor.get("airspeed_mps", truth.airspeed_mps), self._draws)
         lat, lon, _ = self._plane.local_to_geodetic(n, e, 0.0)
         est = replaced(truth, **{**sensor, "lat_deg": lat, "lon_deg": lon, "north_m": n,
                                  "east_m": e, "vn_mps": vn, "ve_mps": ve, "roll_rad": roll,
