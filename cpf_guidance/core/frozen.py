@@ -16,6 +16,7 @@ value is skipped); :func:`builder` raises TypeError for any other class.
 from __future__ import annotations
 
 import dataclasses
+import types
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -34,6 +35,17 @@ def builder(cls: type[_T]) -> Callable[..., _T]:
     return fn
 
 
+def _slot(cls: type, name: str) -> types.MemberDescriptorType:
+    """The slot (member descriptor) that holds field ``name`` (the class's, or a base's)."""
+    for klass in cls.__mro__:
+        if name in klass.__dict__:
+            slot = klass.__dict__[name]
+            if isinstance(slot, types.MemberDescriptorType):
+                return slot
+            break
+    raise TypeError(f"{cls.__name__}.{name}: not held in a slot")
+
+
 def _compile(cls: type) -> Callable[..., Any]:
     params = getattr(cls, "__dataclass_params__", None)
     if params is None or not params.frozen or "__slots__" not in cls.__dict__:
@@ -47,7 +59,7 @@ def _compile(cls: type) -> Callable[..., Any]:
     for i, f in enumerate(fs):
         if not f.init or f.kw_only or f.default_factory is not dataclasses.MISSING:
             raise TypeError(f"{cls.__name__}.{f.name}: not a plain init field")
-        env[f"_set{i}"] = cls.__dict__[f.name].__set__  # the slot's member descriptor
+        env[f"_set{i}"] = _slot(cls, f.name).__set__
         if f.default is dataclasses.MISSING:
             args.append(f.name)
         else:

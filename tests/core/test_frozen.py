@@ -35,6 +35,20 @@ def test_builder_of_other_types():
     assert builder(VehicleEstimate)(1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0) == e
 
 
+def test_builder_of_a_subclass_sets_the_base_slots():
+    @dataclasses.dataclass(frozen=True, slots=True)
+    class Base:
+        x: int
+        y: float = 2.0
+
+    @dataclasses.dataclass(frozen=True, slots=True)
+    class Child(Base):
+        z: str = "z"
+
+    assert builder(Child)(1) == Child(1)
+    assert builder(Child)(1, 3.0, "w") == Child(1, 3.0, "w")
+
+
 def test_builder_refuses_what_it_cannot_build_the_same():
     @dataclasses.dataclass(frozen=True)
     class NoSlots:
