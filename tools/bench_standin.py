@@ -17,7 +17,9 @@ processes of a busy machine take from it is not counted):
 - ``log``: the vehicle's ``truth()`` row into a record file (:class:`RecordWriter`);
 - ``advance``: the vehicle's ``advance`` by one frame (JSBSim steps, envelope, state read);
 - ``bare``: ``FGFDMExec.run()`` for the same number of steps on a second, identical team
-  (the floor), interleaved frame by frame with the first.
+  (the floor), interleaved frame by frame with the first: right after ``advance`` on even
+  frames, right before it on odd ones (JSBSim run twice in a row finds its code and data
+  in the caches the second time: measured, 1.12x against 1.47x with bare always second).
 
 It prints µs per aircraft-frame for each stage and each stage's ratio to ``bare``, the best
 (lowest) of ``--repeats`` runs, each figure on its own (a busy machine only ever adds time).
@@ -91,11 +93,19 @@ def run_once(seconds: float, tmp: Path) -> dict[str, float]:
             truth = standin.vehicle.truth()
             rec.write([float(t_us), *truth.values()])
             t4 = clock()
-            standin.advance(frame_us)
-            t5 = clock()
-            for _ in range(steps):
-                bare()
-            t6 = clock()
+            if k % 2:  # bare first on odd frames: the second of the two runs warm
+                for _ in range(steps):
+                    bare()
+                t5 = clock()
+                standin.advance(frame_us)
+                t6 = clock()
+                t5, t6 = t4 + (t6 - t5), t4 + (t6 - t4)  # (advance, then bare)
+            else:
+                standin.advance(frame_us)
+                t5 = clock()
+                for _ in range(steps):
+                    bare()
+                t6 = clock()
             acc["telemetry"] += t1 - t0
             acc["encode"] += t2 - t1
             acc["command"] += t3 - t2
