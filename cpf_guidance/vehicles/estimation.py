@@ -12,12 +12,15 @@ from __future__ import annotations
 
 import collections
 import math
-from dataclasses import dataclass
+import operator
+from dataclasses import dataclass, fields
 
 import numpy as np
 
+from cpf_guidance.core.frozen import builder
 from cpf_guidance.core.types import VehicleEstimate, replaced
 from cpf_guidance.core.geodesy import tangent_plane
+from cpf_guidance.wire.telemetry import TelemetryInput
 
 __all__ = ["NoiseSpec", "NormalDraws", "Estimator", "TelemetryEstimator", "noise_from_mission"]
 
@@ -118,6 +121,14 @@ class Estimator:
         return replaced(self._delay(est), t_s=truth.t_s) if self._delay.frames else est
 
 
+_INPUT_FIELDS = tuple(f.name for f in fields(TelemetryInput))
+_INPUT_VALUES = operator.attrgetter(*_INPUT_FIELDS)
+_INPUT_INDEX = {name: i for i, name in enumerate(_INPUT_FIELDS)}
+_LAT, _LON, _NORTH, _EAST, _VN, _VE, _ROLL, _AIR = (_INPUT_INDEX[n] for n in (
+    "lat_deg", "lon_deg", "north_m", "east_m", "vn_mps", "ve_mps", "roll_rad", "airspeed_mps"))
+_new_input = builder(TelemetryInput)
+
+
 class TelemetryEstimator:
     """:class:`Estimator`'s errors (the one model, :func:`_draw_errors`) applied to the full
     state an autopilot reports (a :class:`~cpf_guidance.wire.telemetry.TelemetryInput`),
@@ -142,13 +153,13 @@ class TelemetryEstimator:
         s = self.spec
         if s.zero:
             return replaced(truth, **sensor) if sensor else truth
-        n, e, vn, ve, roll, air = _draw_errors(
-            s, truth.north_m, truth.east_m, truth.vn_mps, truth.ve_mps, truth.roll_rad,
-            sensor.get("airspeed_mps", truth.airspeed_mps), self._draws)
-        lat, lon, _ = self._plane.local_to_geodetic(n, e, 0.0)
-        est = replaced(truth, **{**sensor, "lat_deg": lat, "lon_deg": lon, "north_m": n,
-                                 "east_m": e, "vn_mps": vn, "ve_mps": ve, "roll_rad": roll,
-                                 "airspeed_mps": air})
+        v = list(_INPUT_VALUES(truth))  # the fields in order, changed by index, built once
+        for name, value in sensor.items():
+            v[_INPUT_INDEX[name]] = value
+        (v[_NORTH], v[_EAST], v[_VN], v[_VE], v[_ROLL], v[_AIR]) = err = _draw_errors(
+            s, v[_NORTH], v[_EAST], v[_VN], v[_VE], v[_ROLL], v[_AIR], self._draws)
+        v[_LAT], v[_LON], _ = self._plane.local_to_geodetic(err[0], err[1], 0.0)
+        est = _new_input(*v)
         if not self._delay.frames:
             return est
         return replaced(self._delay(est), t_us=sensor.get("t_us", truth.t_us))

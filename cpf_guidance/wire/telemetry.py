@@ -319,7 +319,7 @@ def quantize(state: TelemetryInput, unix_epoch_us: int | None = None) -> Telemet
     lpn = _new_lpn(boot_ms, x32, y32, z32, vn32, ve32, vd32)
     att = _new_att(boot_ms, roll32, pitch32, yaw32, p32, q32, r32)
     hud = _new_hud(air32, gs32, (yaw_cd // 100) % 360,
-                 _trunc_int(state.throttle_frac * 100.0, 0, 100), alt32, climb32)
+                   _trunc_int(state.throttle_frac * 100.0, 0, 100), alt32, climb32)
     wind = _new_wind(wdir32, wspd32, wz32)
     systime = _new_systime(0 if unix_epoch_us is None else unix_epoch_us + state.t_us, boot_ms)
     return _new_frame(gpi, lpn, att, hud, wind, systime)
