@@ -44,7 +44,9 @@ from cpf_guidance.records import RecordWriter  # noqa: E402
 from cpf_guidance.standin.aircraft import build_standin  # noqa: E402
 from cpf_guidance.vehicles.jsbsim_team import make_jsbsim_team  # noqa: E402
 from cpf_guidance.wire import cpfmav  # noqa: E402
-from cpf_guidance.wire.codec import LinkCodec, set_attitude_target_roll, set_message_interval  # noqa: E402
+from cpf_guidance.wire.codec import (  # noqa: E402
+    LinkCodec, set_attitude_target_roll, set_message_interval,
+)
 from cpf_guidance.wire.udp import TlogWriter  # noqa: E402
 
 STAGES = ("telemetry", "encode", "command", "log", "advance", "bare")

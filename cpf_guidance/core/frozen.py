@@ -8,9 +8,10 @@ order, defaults) that stores each field through the slot's own descriptor instea
 object it returns is the one ``cls(...)`` returns (same type, same field values, equal,
 same hash), still frozen afterwards.
 
-Only for what that stays true of: a dataclass with ``__slots__``, ``frozen=True``, every
-field in ``__init__`` and positional, no ``default_factory``, no ``__post_init__`` (no check or derived
-value is skipped); :func:`builder` raises TypeError for any other class.
+Only for what that stays true of: a dataclass with ``__slots__``, ``frozen=True``, the
+``__init__`` dataclasses generates (none of the class's own), every field in ``__init__``
+and positional, no ``default_factory``, no ``__post_init__`` (no check or derived value is
+skipped); :func:`builder` raises TypeError for any other class.
 """
 
 from __future__ import annotations
@@ -52,6 +53,9 @@ def _compile(cls: type) -> Callable[..., Any]:
         raise TypeError(f"{cls.__name__}: not a frozen slotted dataclass")
     if hasattr(cls, "__post_init__"):
         raise TypeError(f"{cls.__name__}: has __post_init__")
+    code = getattr(cls.__dict__.get("__init__"), "__code__", None)
+    if not params.init or getattr(code, "co_filename", "") != "<string>":  # dataclasses' exec
+        raise TypeError(f"{cls.__name__}: its __init__ is not the one dataclasses generates")
     fs = dataclasses.fields(cls)
     names = [f.name for f in fs]
     env: dict[str, Any] = {"_new": object.__new__, "_cls": cls}

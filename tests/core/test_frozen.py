@@ -70,6 +70,13 @@ def test_builder_refuses_what_it_cannot_build_the_same():
     class Factory:
         x: list = dataclasses.field(default_factory=list)
 
-    for cls in (NoSlots, NotFrozen, Checked, Factory):
+    @dataclasses.dataclass(frozen=True, slots=True)
+    class OwnInit:
+        x: int
+
+        def __init__(self, x: int) -> None:
+            object.__setattr__(self, "x", abs(x))
+
+    for cls in (NoSlots, NotFrozen, Checked, Factory, OwnInit):
         with pytest.raises(TypeError):
             builder(cls)
