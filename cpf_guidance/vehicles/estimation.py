@@ -12,14 +12,17 @@ from __future__ import annotations
 
 import collections
 import math
-from dataclasses import dataclass
+import operator
+from dataclasses import dataclass, fields
 
 import numpy as np
 
+from cpf_guidance.core.frozen import builder
 from cpf_guidance.core.types import VehicleEstimate, replaced
 from cpf_guidance.core.geodesy import tangent_plane
+from cpf_guidance.wire.telemetry import TelemetryInput
 
-__all__ = ["NoiseSpec", "Estimator", "TelemetryEstimator", "noise_from_mission"]
+__all__ = ["NoiseSpec", "NormalDraws", "Estimator", "TelemetryEstimator", "noise_from_mission"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,20 +56,47 @@ class DelayLine:
         return self._buf[0]
 
 
-def _draw_errors(s: NoiseSpec, truth, rng: np.random.Generator) -> dict:
+class NormalDraws:
+    """Standard normals of a generator, six per frame, drawn a block of frames at a time.
+
+    ``Generator.standard_normal`` fills an array value after value from the bit generator,
+    so ``standard_normal(6 * k)`` is, value for value, ``k`` calls of ``standard_normal(6)``
+    (a test checks it): the frames get the same numbers as with one draw each, for one
+    numpy call per :data:`BLOCK_FRAMES` frames. The generator is this object's alone (the
+    block draws ahead of the frames)."""
+
+    BLOCK_FRAMES = 64
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self._block: list[float] = []
+        self._i = 0
+
+    def six(self) -> list[float]:
+        """The next frame's six standard normals (Python floats)."""
+        i = self._i
+        if i >= len(self._block):
+            self._block = self.rng.standard_normal(6 * self.BLOCK_FRAMES).tolist()
+            i = 0
+        self._i = i + 6
+        return self._block[i:i + 6]
+
+
+def _draw_errors(s: NoiseSpec, north_m: float, east_m: float, vn_mps: float, ve_mps: float,
+                 roll_rad: float, airspeed_mps: float, draws: NormalDraws
+                 ) -> tuple[float, float, float, float, float, float]:
     """The one error model of both estimators, for one frame: six standard normals drawn in
     this order (north, east, v_n, v_e, roll, airspeed); the position error is one offset,
-    bias plus noise, added to north/east (``north_m``/``east_m`` of the result), and the
-    velocity, roll and airspeed errors are added to ``truth``'s."""
-    n = rng.standard_normal(6).tolist()  # Python floats: the same values, faster
-    return dict(
-        north_m=truth.north_m + (s.bias_n_m + s.position_m * n[0]),
-        east_m=truth.east_m + (s.bias_e_m + s.position_m * n[1]),
-        vn_mps=truth.vn_mps + s.velocity_mps * n[2],
-        ve_mps=truth.ve_mps + s.velocity_mps * n[3],
-        roll_rad=truth.roll_rad + s.attitude_rad * n[4],
-        airspeed_mps=max(truth.airspeed_mps + s.airspeed_mps * n[5], 0.0),
-    )
+    bias plus noise, added to north/east, and the velocity, roll and airspeed errors are
+    added to the given values. Returns the six values with their errors, in that order
+    (the airspeed floored at 0)."""
+    n = draws.six()
+    return (north_m + (s.bias_n_m + s.position_m * n[0]),
+            east_m + (s.bias_e_m + s.position_m * n[1]),
+            vn_mps + s.velocity_mps * n[2],
+            ve_mps + s.velocity_mps * n[3],
+            roll_rad + s.attitude_rad * n[4],
+            max(airspeed_mps + s.airspeed_mps * n[5], 0.0))
 
 
 class Estimator:
@@ -75,15 +105,28 @@ class Estimator:
     def __init__(self, spec: NoiseSpec, rng: np.random.Generator, frame_s: float) -> None:
         self.spec = spec
         self.rng = rng
+        self._draws = NormalDraws(rng)
         self._delay = DelayLine(spec.delay_s, frame_s)
 
     def __call__(self, truth: VehicleEstimate) -> VehicleEstimate:
         s = self.spec
         if s.zero:
             return truth
-        est = replaced(truth, **_draw_errors(s, truth, self.rng))
+        n, e, vn, ve, roll, air = _draw_errors(s, truth.north_m, truth.east_m, truth.vn_mps,
+                                               truth.ve_mps, truth.roll_rad,
+                                               truth.airspeed_mps, self._draws)
+        est = replaced(truth, north_m=n, east_m=e, vn_mps=vn, ve_mps=ve, roll_rad=roll,
+                       airspeed_mps=air)
         # a delayed solution keeps the current time stamp (the guidance cannot tell)
         return replaced(self._delay(est), t_s=truth.t_s) if self._delay.frames else est
+
+
+_INPUT_FIELDS = tuple(f.name for f in fields(TelemetryInput))
+_INPUT_VALUES = operator.attrgetter(*_INPUT_FIELDS)
+_INPUT_INDEX = {name: i for i, name in enumerate(_INPUT_FIELDS)}
+_LAT, _LON, _NORTH, _EAST, _VN, _VE, _ROLL, _AIR = (_INPUT_INDEX[n] for n in (
+    "lat_deg", "lon_deg", "north_m", "east_m", "vn_mps", "ve_mps", "roll_rad", "airspeed_mps"))
+_new_input = builder(TelemetryInput)
 
 
 class TelemetryEstimator:
@@ -96,18 +139,30 @@ class TelemetryEstimator:
                  origin_lat_deg: float, origin_lon_deg: float, origin_alt_m: float) -> None:
         self.spec = spec
         self.rng = rng
+        self._draws = NormalDraws(rng)
         self.origin = (origin_lat_deg, origin_lon_deg, origin_alt_m)
+        self._plane = tangent_plane(*self.origin)
         self._delay = DelayLine(spec.delay_s, frame_s)
 
-    def __call__(self, truth):
+    def __call__(self, truth, **sensor):
+        """The estimate of ``truth`` for this frame. ``sensor``: fields the autopilot's own
+        sensors give in place of the truth's (its airspeed, its clock's ``t_us``), put in
+        before the errors are added; the result is the one of the errors applied to
+        ``replaced(truth, **sensor)``, built once. A delayed estimate carries this frame's
+        ``t_us``."""
         s = self.spec
         if s.zero:
-            return truth
-        err = _draw_errors(s, truth, self.rng)
-        lat, lon, _ = tangent_plane(*self.origin).local_to_geodetic(err["north_m"],
-                                                                    err["east_m"], 0.0)
-        est = replaced(truth, lat_deg=lat, lon_deg=lon, **err)
-        return replaced(self._delay(est), t_us=truth.t_us) if self._delay.frames else est
+            return replaced(truth, **sensor) if sensor else truth
+        v = list(_INPUT_VALUES(truth))  # the fields in order, changed by index, built once
+        for name, value in sensor.items():
+            v[_INPUT_INDEX[name]] = value
+        (v[_NORTH], v[_EAST], v[_VN], v[_VE], v[_ROLL], v[_AIR]) = err = _draw_errors(
+            s, v[_NORTH], v[_EAST], v[_VN], v[_VE], v[_ROLL], v[_AIR], self._draws)
+        v[_LAT], v[_LON], _ = self._plane.local_to_geodetic(err[0], err[1], 0.0)
+        est = _new_input(*v)
+        if not self._delay.frames:
+            return est
+        return replaced(self._delay(est), t_us=sensor.get("t_us", truth.t_us))
 
 
 def noise_from_mission(noise) -> NoiseSpec:
