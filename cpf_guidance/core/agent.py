@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 from cpf_guidance.core.coordination import CoordinationParams, Coordinator
+from cpf_guidance.core.frozen import builder
 from cpf_guidance.core.guard import GuardLimits, MessageGuard, OwnTheta
 from cpf_guidance.core.following import (
     Feedforward, FollowingGains, airspeed_for_groundspeed_rot, following_law_rot, path_error_rot,
@@ -69,16 +70,12 @@ class AgentParams:
     guard: GuardLimits | None = None  # bounds on what a neighbour's message may say
 
 
-_new = object.__new__
-_set = object.__setattr__
-
-
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class AgentStatus:
     """A snapshot of the agent after a step, for logs and plots.
 
-    Frozen, without slots: :meth:`make`, the constructor of every step, sets the instance
-    dictionary at once (a frozen ``__init__`` pays one ``object.__setattr__`` per field).
+    Every step builds one with :data:`make_status` (:func:`~cpf_guidance.core.frozen.builder`:
+    the same object as the constructor's, without its per-field ``object.__setattr__``).
     """
 
     t_s: float
@@ -98,25 +95,9 @@ class AgentStatus:
     airspeed_saturated: bool
     event: bool
 
-    @classmethod
-    def make(cls, t_s: float, gamma_m: float, theta_m: float, vr_mps: float, q_m: float,
-             q_ref_m: float, bound_m: float, e1_m: float, e2_m: float, speed_cmd_mps: float,
-             turn_rate_rps: float, roll_cmd_rad: float, airspeed_cmd_mps: float,
-             roll_saturated: bool, airspeed_saturated: bool, event: bool) -> AgentStatus:
-        """``AgentStatus(...)`` with the fields in their order, equal to it, for a caller that
-        makes one per step (a test holds the two equal, field by field)."""
-        obj = _new(cls)
-        _set(obj, "__dict__", {
-            "t_s": t_s, "gamma_m": gamma_m, "theta_m": theta_m, "vr_mps": vr_mps, "q_m": q_m,
-            "q_ref_m": q_ref_m, "bound_m": bound_m, "e1_m": e1_m, "e2_m": e2_m,
-            "speed_cmd_mps": speed_cmd_mps, "turn_rate_rps": turn_rate_rps,
-            "roll_cmd_rad": roll_cmd_rad, "airspeed_cmd_mps": airspeed_cmd_mps,
-            "roll_saturated": roll_saturated, "airspeed_saturated": airspeed_saturated,
-            "event": event})
-        return obj
 
-
-_make_status = AgentStatus.make
+#: ``AgentStatus(...)``, as the constructor builds it, cheaper (one per step)
+make_status = builder(AgentStatus)
 
 
 class Agent:
@@ -246,7 +227,7 @@ class Agent:
         theta = gamma - self._along_m  # c.theta(t_s), from this γ
         q = c.q_of_theta(t_s, theta)
         cp = c.p
-        self.status = _make_status(
+        self.status = make_status(
             t_s, gamma, theta, vr, q, c.q_ref, cp.beta * abs(q) + cp.mu_m, e1, e2, v_f,
             omega, roll_c, air_c, roll_sat, air_sat, counters.events > events_before)
         return AutopilotCommand(roll_c, air_c, self._altitude_m), out

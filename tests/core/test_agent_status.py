@@ -1,4 +1,4 @@
-"""AgentStatus.make, the per-step constructor, makes exactly what the dataclass's own does."""
+"""make_status, the per-step constructor of AgentStatus, makes exactly what the dataclass's own does."""
 
 import dataclasses
 import math
@@ -6,7 +6,7 @@ import pickle
 
 import pytest
 
-from cpf_guidance.core.agent import AgentStatus
+from cpf_guidance.core.agent import AgentStatus, make_status
 
 
 def _values():
@@ -16,16 +16,16 @@ def _values():
 
 def test_make_equals_the_dataclass_constructor_field_by_field():
     vals = _values()
-    a, b = AgentStatus.make(*vals), AgentStatus(*vals)
+    a, b = make_status(*vals), AgentStatus(*vals)
     assert a == b and hash(a) == hash(b) and repr(a) == repr(b)
     names = [f.name for f in dataclasses.fields(AgentStatus)]
-    assert list(vars(a)) == names  # every field, in order, and nothing else
+    assert AgentStatus.__slots__ == tuple(names)  # every field, in order, and nothing else
     for name, v in zip(names, vals, strict=True):
         assert getattr(a, name) is v
 
 
 def test_made_status_is_frozen_and_pickles():
-    a = AgentStatus.make(*_values())
+    a = make_status(*_values())
     with pytest.raises(dataclasses.FrozenInstanceError):
         a.t_s = 0.0  # type: ignore[misc]
     assert pickle.loads(pickle.dumps(a)) == a
