@@ -226,6 +226,7 @@ class VehicleProcess:
         self.link_counts: dict[int, dict[int, int]] = {}
         self._kills: list[tuple[int, int]] = []  # (aircraft, t_us) not reported yet
         self.truth_rec: dict = {}
+        self._truth_keys: dict[int, tuple[str, ...]] = {}  # the columns of truth_rec[aid]
         self.outcome, self.reason = RunOutcome.COMPLETED, ""
         self.mismatched: set[int] = set()  # aircraft whose companion's lockstep is not ours
         self.loop_wall_s = 0.0
@@ -517,6 +518,10 @@ class VehicleProcess:
             rec = self.truth_rec[aid] = RecordWriter(
                 self.opts.log_dir / f"truth_{aid}.rec", ["t_us", "altitude_cmd_m", *truth],
                 {"aircraft": aid})
+        if tuple(truth) == self._truth_keys.get(aid):  # the same columns as ever (fast)
+            rec.write([float(t_us), row.altitude_cmd_m, *truth.values()])
+            return
+        self._truth_keys[aid] = tuple(rec.columns[2:])
         rec.write([float(t_us), row.altitude_cmd_m,
                    *(truth.get(c, float("nan")) for c in rec.columns[2:])])
 
