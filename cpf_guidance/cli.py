@@ -265,6 +265,10 @@ def cmd_companion(args: argparse.Namespace) -> int:
         autopilot_tlog=not args.no_autopilot_tlog, report_json=args.report_json,
         clock=ClockMode(args.clock) if args.clock else None,
         exit_with_parent=args.exit_with_parent)
+    if args.wait_go and not sys.stdin.buffer.readline():
+        print(f"cpf companion: aircraft {args.aircraft}: stdin closed before its go line: "
+              f"not started", file=sys.stderr)
+        return EXIT_RUN_FAILED
     return run_companion(opts)
 
 
@@ -458,6 +462,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="no companion_autopilot_<id>.tlog in --tlog-dir")
     _add_parent_option(c2)
     c2.add_argument("--report-json", action="store_true", help=argparse.SUPPRESS)
+    # cpf sitl: imported and its mission loaded, bind nothing and send nothing until a line
+    # arrives on stdin (its vehicle process is ready then); the companions start meanwhile
+    c2.add_argument("--wait-go", action="store_true", help=argparse.SUPPRESS)
     c2.add_argument("--profile", metavar="FILE", help="write cProfile statistics here")
     c2.set_defaults(func=cmd_companion)
 

@@ -105,18 +105,20 @@ def _die_with_parent(parent_pid: int, batch: bool = False) -> None:
 
 def spawn(argv: Sequence[str], *, stderr_path: str | os.PathLike[str],
           cwd: str | os.PathLike[str] | None = None, batch: bool = False,
-          stdout_path: str | os.PathLike[str] | None = None) -> subprocess.Popen:
+          stdout_path: str | os.PathLike[str] | None = None,
+          stdin_pipe: bool = False) -> subprocess.Popen:
     """Start ``argv`` in its own process group, stdout a pipe (its :class:`JsonLines`; or the
     file ``stdout_path``, for a program that prints no such lines), stderr into
-    ``stderr_path``; it gets SIGTERM if this process dies. ``batch``: Linux SCHED_BATCH
-    (measured a few per cent faster for lockstep sessions on 2 cores; not for real time,
-    where it would delay wake-ups)."""
+    ``stderr_path``, stdin nothing (``stdin_pipe``: a pipe, its ``proc.stdin``); it gets
+    SIGTERM if this process dies. ``batch``: Linux SCHED_BATCH (measured a few per cent
+    faster for lockstep sessions on 2 cores; not for real time, where it would delay
+    wake-ups)."""
     me = os.getpid()
     err = open(stderr_path, "wb")  # noqa: SIM115 - handed to the child, closed here after
     out = open(stdout_path, "wb") if stdout_path is not None else None  # noqa: SIM115
     try:
         return subprocess.Popen(
-            list(argv), stdin=subprocess.DEVNULL,
+            list(argv), stdin=subprocess.PIPE if stdin_pipe else subprocess.DEVNULL,
             stdout=subprocess.PIPE if out is None else out, stderr=err,
             cwd=cwd, start_new_session=True, preexec_fn=lambda: _die_with_parent(me, batch),  # noqa: PLW1509 - no threads
             close_fds=True)
@@ -143,8 +145,12 @@ def stop(proc: subprocess.Popen, timeout_s: float = 5.0) -> int:
         if proc.poll() is None:
             _signal_group(proc, signal.SIGKILL)
             proc.wait()
-    if proc.stdout is not None:
-        proc.stdout.close()
+    for pipe in (proc.stdin, proc.stdout):
+        if pipe is not None:
+            try:
+                pipe.close()
+            except OSError:  # a stdin pipe whose reader is gone
+                pass
     return proc.returncode
 
 

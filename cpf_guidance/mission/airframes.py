@@ -402,12 +402,25 @@ def load_airframe(name: str, root: Path | None = None) -> AirframeSpec:
     if not path.is_file():
         raise UnknownAirframeError(f"unknown airframe '{name}' (no {path}); known: "
                                    f"{available_airframes(base)}")
-    with path.open(encoding="utf-8") as fh:
-        data = yaml.safe_load(fh)
-    spec = airframe_from_mapping(data)
-    if spec.name != name:
-        raise ValueError(f"{path}: name '{spec.name}' does not match its folder '{name}'")
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    spec = _LOADED.get(key)
+    if spec is None:
+        with path.open(encoding="utf-8") as fh:
+            data = yaml.load(fh, Loader=_YAML_LOADER)
+        spec = airframe_from_mapping(data)
+        if spec.name != name:
+            raise ValueError(f"{path}: name '{spec.name}' does not match its folder '{name}'")
+        _LOADED[key] = spec
     return spec
+
+
+#: libyaml's safe loader when PyYAML has it (the same documents, parsed in C)
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+#: airframes parsed so far, by (file, its mtime_ns, its size): a mission names one per
+#: aircraft and is checked and built several times, each asking for them again; the spec is
+#: frozen, and a file that changes is parsed again
+_LOADED: dict[tuple[str, int, int], AirframeSpec] = {}
 
 
 def available_airframes(root: Path | None = None) -> list[str]:

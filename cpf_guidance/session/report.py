@@ -29,9 +29,24 @@ from cpf_guidance.mission import aircraft_path, load_mission  # noqa: E402
 __all__ = ["draw_plots"]
 
 
+#: the figures' fixed margins (inches): room for the tick labels and the y label on the left,
+#: the suptitle and an axes title above, the x tick labels and label below, and between two
+#: rows the upper one's tick labels and the lower one's title. Fixed, not measured: a
+#: layout engine (constrained or tight) measures every text of a figure once more before
+#: it is drawn, which costs more than the drawing itself
+LEFT_IN, RIGHT_IN, TOP_IN, BOTTOM_IN, GAP_IN = 0.9, 0.2, 0.55, 0.5, 0.55
+FIG_WIDTH_IN = 8.0
+
+
 def _fig(rows: int = 1, cols: int = 1, h: float = 3.2):
-    fig, axes = plt.subplots(rows, cols, figsize=(8, h * rows), squeeze=False,
-                             constrained_layout=True)
+    """A figure of ``rows`` × ``cols`` axes, each row ``h`` inches high, laid out with the
+    fixed margins above."""
+    height_in = h * rows
+    fig, axes = plt.subplots(rows, cols, figsize=(FIG_WIDTH_IN, height_in), squeeze=False)
+    axes_h_in = (height_in - TOP_IN - BOTTOM_IN - (rows - 1) * GAP_IN) / rows
+    fig.subplots_adjust(left=LEFT_IN / FIG_WIDTH_IN, right=1.0 - RIGHT_IN / FIG_WIDTH_IN,
+                        bottom=BOTTOM_IN / height_in, top=1.0 - TOP_IN / height_in,
+                        hspace=GAP_IN / axes_h_in, wspace=0.25)
     return fig, axes
 
 

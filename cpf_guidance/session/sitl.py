@@ -8,8 +8,12 @@
    every coordination link of a session is signed).
 2. Children (``sys.executable -m cpf_guidance ...``, each in its own process group, each
    killed by the kernel if the session dies, and told ``--exit-with-parent``): one ``cpf vehicle`` hosting every stand-in,
-   started first and waited for (it binds its ports), then one ``cpf companion`` per
-   aircraft. Lockstep by default (``--realtime``: the wall clock). Their stderr goes to
+   and one ``cpf companion`` per aircraft, all started at once: a companion imports and
+   loads the mission while the vehicle process trims its aircraft, then waits
+   (``--wait-go``) for the session's line on its stdin, sent once the vehicle process is
+   ready (its ports bound), before it binds or sends anything; a companion whose stdin
+   closes without that line exits without starting. Lockstep by default (``--realtime``:
+   the wall clock). Their stderr goes to
    ``DIR/logs/<name>.stderr``; their stdout carries one-line JSON reports (progress).
 3. Supervision: a progress line on stderr (simulated time, real-time factor, events); the
    session ends when the vehicle process finishes (completed, or an aircraft failed), or on
@@ -166,17 +170,28 @@ class _Child:
     that writes no JSON report lines), else it is read as JSON lines."""
 
     def __init__(self, name: str, argv: list[str], logs: Path, batch: bool = False,
-                 cwd: Path | None = None, stdout_path: Path | None = None) -> None:
+                 cwd: Path | None = None, stdout_path: Path | None = None,
+                 gated: bool = False) -> None:
         self.name = name
         self.argv = argv
         self.stderr_path = logs / f"{name}.stderr"
         self.proc = spawn(argv, stderr_path=self.stderr_path, batch=batch, cwd=cwd,
-                          stdout_path=stdout_path)
+                          stdout_path=stdout_path, stdin_pipe=gated)
         _LIVE.append(self.proc)
         self._buf = b""
         self.last: dict[str, Any] = {}
         self.reports: list[dict[str, Any]] = []
         self.kills: list[dict[str, Any]] = []  # the vehicle's kill_companion reports
+
+    def go(self) -> None:
+        """Let a gated child (``--wait-go``) start: one line on its stdin, then EOF."""
+        if self.proc.stdin is None:
+            return
+        try:
+            self.proc.stdin.write(b"go\n")
+            self.proc.stdin.close()
+        except OSError:  # it exited already: the supervision sees it
+            pass
 
     def fileno(self) -> int:
         assert self.proc.stdout is not None
@@ -274,20 +289,23 @@ def run_session(opts: SessionOptions) -> dict[str, Any]:
         try:
             vehicle = _Child("vehicle", vehicle_argv, logs, batch=not opts.realtime)
             children.append(vehicle)
+            for a in mission.aircraft:
+                argv = [*py, "companion", "--mission", str(session_mission), "--aircraft",
+                        str(a.id), "--autopilot",
+                        f"udpout://{opts.host}:{a.link.autopilot_port}",
+                        "--log-dir", str(logs), "--tlog-dir", str(tlogs),
+                        "--no-autopilot-tlog", "--report-json", "--exit-with-parent",
+                        "--wait-go"]
+                if not opts.realtime:
+                    argv.append("--lockstep")
+                if opts.profile_dir is not None:
+                    argv += ["--profile", str(Path(opts.profile_dir) / f"companion_{a.id}.prof")]
+                children.append(_Child(f"companion_{a.id}", argv, logs,
+                                       batch=not opts.realtime, gated=True))
             outcome, reason = _wait_ready(vehicle, opts.start_timeout_s)
             if outcome is RunOutcome.COMPLETED:
-                for a in mission.aircraft:
-                    argv = [*py, "companion", "--mission", str(session_mission), "--aircraft",
-                            str(a.id), "--autopilot",
-                            f"udpout://{opts.host}:{a.link.autopilot_port}",
-                            "--log-dir", str(logs), "--tlog-dir", str(tlogs),
-                            "--no-autopilot-tlog", "--report-json", "--exit-with-parent"]
-                    if not opts.realtime:
-                        argv.append("--lockstep")
-                    if opts.profile_dir is not None:
-                        argv += ["--profile", str(Path(opts.profile_dir) / f"companion_{a.id}.prof")]
-                    children.append(_Child(f"companion_{a.id}", argv, logs,
-                                           batch=not opts.realtime))
+                for c in children[1:]:
+                    c.go()
                 outcome, reason = _supervise(vehicle, children, mission, opts, wall0, killed)
         except (KeyboardInterrupt, _Interrupted):
             outcome, reason = RunOutcome.INTERRUPTED, "interrupted (Ctrl-C or SIGTERM)"
