@@ -111,6 +111,7 @@ class SessionOptions:
     profile_dir: Path | None = None  # cProfile statistics of every child, for tools/
     stop_grace_s: float = 5.0
     start_timeout_s: float = 60.0
+    lockstep_timeout_s: float | None = None  # the vehicle's (cpf vehicle --lockstep-timeout)
 
 
 def secure(mission: Mission, out: Path) -> Mission:
@@ -278,6 +279,8 @@ def run_session(opts: SessionOptions) -> dict[str, Any]:
                     "--exit-with-parent"]
     for g in opts.gcs:
         vehicle_argv += ["--gcs", g]
+    if opts.lockstep_timeout_s is not None:
+        vehicle_argv += ["--lockstep-timeout", repr(float(opts.lockstep_timeout_s))]
     if opts.profile_dir is not None:
         vehicle_argv += ["--profile", str(Path(opts.profile_dir) / "vehicle.prof")]
     children: list[_Child] = []

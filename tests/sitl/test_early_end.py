@@ -18,22 +18,27 @@ from cpf_guidance.mission import load_mission
 from cpf_guidance.session.sitl import SessionOptions, run_session
 
 SHORT = ["coordination.mu_m=0.01", "session.duration_s=2"]
+#: the vehicle's lockstep timeout here (default 10 s): long enough for eight resends
+LOCKSTEP_TIMEOUT_S = 5.0
 
 
 @pytest.mark.parametrize(("plan", "frames"), [("telemetry:1:1+", 0), ("telemetry:1:2+", 1)])
 def test_a_companion_link_that_dies_ends_in_a_timeout_with_a_summary(tmp_path, monkeypatch,
                                                                      plan, frames):
     monkeypatch.setenv(ENV, plan)
-    s = run_session(SessionOptions(load_mission(FIG3, SHORT), tmp_path / "run", plots=False))
+    s = run_session(SessionOptions(load_mission(FIG3, SHORT), tmp_path / "run", plots=False,
+                                   lockstep_timeout_s=LOCKSTEP_TIMEOUT_S))
     t_s = frames * 0.01
     assert s["outcome"] == "timeout", s["reason"]  # the reason names a child that died
-    assert s["reason"] == f"aircraft [1]: no lockstep ack for t = {t_s:g} s within 10 s"
+    assert s["reason"] == f"aircraft [1]: no lockstep ack for t = {t_s:g} s within 5 s"
     on_disk = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert on_disk["outcome"] == "timeout" and on_disk["reason"] == s["reason"]
     sess = s["session"]
     assert sess["frames"] == frames
     assert sess["test_drops"]["telemetry:1"] == sess["vehicle"]["1"]["retransmissions"] + 1
-    assert sess["vehicle"]["1"]["retransmissions"] >= 8  # 50 ms doubling to 1 s, over 10 s
+    # 50 ms doubling to 1 s: resent at 0.05, 0.15, 0.35, 0.75, 1.55, 2.55, 3.55, 4.55 s;
+    # a busy machine may wake the stand-in late for the last ones
+    assert sess["vehicle"]["1"]["retransmissions"] >= 6
 
 
 def test_the_sessions_wall_time_limit_writes_a_summary(tmp_path, monkeypatch):

@@ -129,7 +129,9 @@ def test_session_survives_garbage_and_strangers_and_counts_them(tmp_path):
     from cpf_guidance.core.types import CoordUpdate
     from cpf_guidance.wire.codec import LinkCodec, set_mode
 
-    sets = ["session.duration_s=30", "coordination.mu_m=0.01", "guidance.rate_hz=50"]
+    # 500 frames: the junk is sent within a few tenths of a second of the companions binding
+    # their ports, the run lasts seconds on any machine
+    sets = ["session.duration_s=10", "coordination.mu_m=0.01", "guidance.rate_hz=50"]
     clean = run_session(SessionOptions(load_mission(FIG3, sets), tmp_path / "clean",
                                        plots=False))
     out = tmp_path / "run"

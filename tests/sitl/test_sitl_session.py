@@ -89,20 +89,31 @@ def test_mavlogdump_reads_every_tlog_of_a_run(fig3_sessions):
     base, _, _ = fig3_sessions
     tlogs = sorted((base / "sitl0" / "tlogs").glob("*.tlog"))
     tool = str(ROOT / "tools" / "mavlogdump_cpf.py")
-    for t in tlogs:
-        r = subprocess.run([sys.executable, tool, "--types",
-                            "CPF_EVENT,CPF_LOCKSTEP_ACK,GLOBAL_POSITION_INT", str(t)], capture_output=True, text=True, check=False,
-                           timeout=60)
-        assert r.returncode == 0, r.stderr
+    # every reader at once (each is a process of its own): the project's wrapper for each
+    # tlog, and pymavlink's own mavlogdump (no dialect), which reads them too
+    cmds = [[sys.executable, tool, "--types", "CPF_EVENT,CPF_LOCKSTEP_ACK,GLOBAL_POSITION_INT",
+             str(t)] for t in tlogs]
+    cmds.append([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types",
+                 "GLOBAL_POSITION_INT", str(tlogs[0])])
+    procs = [subprocess.Popen(c, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for c in cmds]
+    outs = []
+    try:
+        for p in procs:
+            out, err = p.communicate(timeout=120)
+            outs.append((p.returncode, out, err))
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+    for t, (code, out, err) in zip(tlogs, outs):
+        assert code == 0, err
         if t.name.startswith("autopilot"):
-            assert "GLOBAL_POSITION_INT" in r.stdout and "CPF_LOCKSTEP_ACK" in r.stdout
+            assert "GLOBAL_POSITION_INT" in out and "CPF_LOCKSTEP_ACK" in out
         else:
-            assert "CPF_EVENT {time_usec" in r.stdout and "theta" in r.stdout
-    # pymavlink's own mavlogdump (no dialect) reads them too
-    r = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types",
-                        "GLOBAL_POSITION_INT", str(tlogs[0])], capture_output=True, text=True, check=False,
-                       timeout=60)
-    assert r.returncode == 0 and "GLOBAL_POSITION_INT" in r.stdout, r.stderr
+            assert "CPF_EVENT {time_usec" in out and "theta" in out
+    code, out, err = outs[-1]
+    assert code == 0 and "GLOBAL_POSITION_INT" in out, err
 
 
 def test_no_process_left_after_a_session(fig3_sessions):
