@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -403,7 +404,7 @@ def load_airframe(name: str, root: Path | None = None) -> AirframeSpec:
         raise UnknownAirframeError(f"unknown airframe '{name}' (no {path}); known: "
                                    f"{available_airframes(base)}")
     st = path.stat()
-    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    key = (os.path.abspath(path), st.st_ino, st.st_mtime_ns, st.st_size)
     spec = _LOADED.get(key)
     if spec is None:
         with path.open(encoding="utf-8") as fh:
@@ -417,10 +418,10 @@ def load_airframe(name: str, root: Path | None = None) -> AirframeSpec:
 
 #: libyaml's safe loader when PyYAML has it (the same documents, parsed in C)
 _YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-#: airframes parsed so far, by (file, its mtime_ns, its size): a mission names one per
+#: airframes parsed so far, by (file, its inode, mtime_ns and size): a mission names one per
 #: aircraft and is checked and built several times, each asking for them again; the spec is
 #: frozen, and a file that changes is parsed again
-_LOADED: dict[tuple[str, int, int], AirframeSpec] = {}
+_LOADED: dict[tuple[str, int, int, int], AirframeSpec] = {}
 
 
 def available_airframes(root: Path | None = None) -> list[str]:
