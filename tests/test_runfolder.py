@@ -359,3 +359,27 @@ def test_read_timeseries_by_columns_and_frames(tmp_path, monkeypatch):
         assert list(part[aid]) == ["aircraft", "north_m", "t_s"]
         k = [f for f in (0, 4, 20, 29) if f < len(sel)]
         np.testing.assert_array_equal(part[aid]["north_m"], sel[k, header.index("north_m")])
+
+
+def test_the_plots_drawn_by_a_forked_copy_are_the_ones_drawn_here(tmp_path, monkeypatch):
+    """draw_plots hands about half of the figures to a forked copy of the process: every
+    file is the same, byte for byte, as when this process draws them all. The forking run is
+    a fresh process (one thread: this one may hold a finished test's threads, and then
+    draws everything itself)."""
+    import subprocess
+    import sys
+
+    from cpf_guidance.session import report
+
+    m = load_mission("mission_configs/paper_fig3.yaml", ["session.duration_s=2"])
+    run_inprocess(m, "unicycle", tmp_path / "run", plots=False)
+    script = ("import sys; from cpf_guidance.session import report as r; f = r._fork; "
+              "pids = []; r._fork = lambda: pids.append(f()) or pids[-1]; "
+              "r.draw_plots(sys.argv[1]); assert pids and pids[0] > 0, pids")
+    subprocess.run([sys.executable, "-c", script, str(tmp_path / "run")], check=True,
+                   timeout=120)
+    forked = {p.name: p.read_bytes() for p in (tmp_path / "run" / "plots").iterdir()}
+    assert sorted(forked) == sorted(set(report.FIGURES) - {"airframe.png"})  # unicycles
+    monkeypatch.setattr(report, "_fork", lambda: 0)
+    here = {p.name: p.read_bytes() for p in report.draw_plots(tmp_path / "run")}
+    assert here == forked

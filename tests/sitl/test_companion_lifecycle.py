@@ -170,3 +170,16 @@ def test_cpf_sitl_on_clock_unix_without_gps_time_did_not_fly(tmp_path):
     assert s["outcome"] == "no_clock" and "aircraft 1, 2, 3" in s["reason"]
     said = (tmp_path / "run" / "logs" / "companion_1.stderr").read_text()
     assert "waiting for a clock: clock unix" in said
+
+
+def test_a_companion_told_to_wait_for_its_go_starts_nothing_when_stdin_closes(tmp_path):
+    """``--wait-go`` (how cpf sitl starts its companions): without the line on stdin the
+    companion binds no port, writes no status, says why and exits 1."""
+    logs = tmp_path / "logs"
+    r = subprocess.run([*CPF, "companion", "--mission", FIG2, "--aircraft", "1", "--autopilot",
+                        "udpout://127.0.0.1:9", "--log-dir", str(logs), "--wait-go"],
+                       stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60,
+                       cwd=ROOT, check=False)
+    assert r.returncode == 1, r.stderr
+    assert "stdin closed before its go line: not started" in r.stderr
+    assert not list(logs.glob("*"))

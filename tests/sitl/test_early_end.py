@@ -11,7 +11,7 @@ import subprocess
 import sys
 
 import pytest
-from sitl_helpers import FIG3, ROOT, sigkill_when_ready
+from sitl_helpers import FIG3, ROOT, sigkill_when_ready, wait_no_processes
 
 from cpf_guidance.wire.drops import ENV
 from cpf_guidance.mission import load_mission
@@ -60,3 +60,20 @@ def test_a_companion_that_dies_writes_a_summary(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert s["outcome"] == "child_died"
     assert s["reason"].startswith("companion_2 exited with code -9")
+
+
+def test_a_vehicle_that_dies_before_it_is_ready_ends_the_session_and_its_waiting_companions(
+        tmp_path):
+    """The companions start with the vehicle process and wait for its readiness: a vehicle
+    that exits first (here: a model it does not know) ends the session (child_died, with a
+    summary), and no companion ever bound a port or outlives it."""
+    out = tmp_path / "run"
+    s = run_session(SessionOptions(load_mission(FIG3, SHORT), out, plots=False,
+                                   model="no_such_model"))
+    assert s["outcome"] == "child_died"
+    assert s["reason"].startswith("vehicle process exited with code 2 before it was ready")
+    assert json.loads((out / "summary.json").read_text())["outcome"] == "child_died"
+    assert not list((out / "logs").glob("status_*.rec"))
+    assert set(s["session"]["exit_codes"]) == {"vehicle", "companion_1", "companion_2",
+                                               "companion_3"}
+    assert wait_no_processes(str(out)) == []

@@ -21,7 +21,9 @@ from sitl_helpers import FIG3, ROOT
 from cpf_guidance.mission import load_mission
 from cpf_guidance.session.inprocess import run_inprocess
 
-SETS = ["coordination.mu_m=0.01", "session.duration_s=30", "guidance.rate_hz=50"]
+# 750 frames: seconds of fuzzing at 800 datagrams/s on any machine (500 are asked for), and
+# the formation settled (it does by 3.3 s)
+SETS = ["coordination.mu_m=0.01", "session.duration_s=15", "guidance.rate_hz=50"]
 
 
 def test_fuzzed_session_completes_flies_as_without_and_counts_every_reject(tmp_path):

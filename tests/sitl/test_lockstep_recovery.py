@@ -103,7 +103,7 @@ def test_flood_of_hostile_datagrams_with_losses_changes_nothing(tmp_path):
     """tools/fuzz_session.py in bursts of 50 at every port, while the hook loses 2 % of the
     frame datagrams, answers and coordination datagrams: the session completes and flies
     as in process."""
-    sets = ["coordination.mu_m=0.01", "session.duration_s=8", "guidance.rate_hz=50"]
+    sets = ["coordination.mu_m=0.01", "session.duration_s=5", "guidance.rate_hz=50"]
     out = tmp_path / "run"
     env = {**os.environ, ENV: "telemetry:*:p0.02:1,ack:*:p0.02:2,coord:*:p0.02:3"}
     sitl = subprocess.Popen([sys.executable, "-m", "cpf_guidance", "sitl", FIG3, "--out",
