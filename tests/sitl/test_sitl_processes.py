@@ -114,7 +114,7 @@ def test_a_child_dying_ends_the_session_cleanly(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert s["outcome"] == "child_died" and "companion_2" in s["reason"]
     # a SIGKILL loses only what came after the status file's last rewrite
-    assert list(s["session"]["missing"]) == ["companion_2"]
+    assert list(s["session"]["missing"]) == ["companion_2"], (s["session"]["missing"], err)
     assert s["session"]["missing"]["companion_2"].startswith("no final result (process killed?)")
     assert s["session"]["companions"]["2"]["stopped_by"] == ""
     assert s["session"]["exit_codes"]["companion_2"] == -9
