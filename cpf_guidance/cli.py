@@ -501,11 +501,21 @@ def _run_profiled(args: argparse.Namespace) -> int:
     profile = getattr(args, "profile", None)
     if profile:  # cpf vehicle / companion --profile FILE: cProfile stats of the whole run
         import cProfile
+        try:  # a file that cannot be written is said before the run, not after it
+            Path(profile).open("wb").close()
+        except OSError as exc:
+            print(f"cpf {args.command}: --profile {profile}: cannot write it: "
+                  f"{exc.strerror or exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
         prof = cProfile.Profile()
         try:
             return prof.runcall(_run, args)
         finally:
-            prof.dump_stats(profile)
+            try:
+                prof.dump_stats(profile)
+            except OSError as exc:
+                print(f"cpf {args.command}: --profile {profile}: not written: "
+                      f"{exc.strerror or exc}", file=sys.stderr)
     return _run(args)
 
 

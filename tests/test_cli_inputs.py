@@ -192,6 +192,13 @@ HOSTILE = [
     ("vehicle --tlog-dir under a file",
      lambda f: ["vehicle", f["ported"], "--tlog-dir", f"{f['t']}/afile/tlogs"],
      "--tlog-dir"),
+    ("vehicle --profile under a file",
+     lambda f: ["vehicle", f["ported"], "--profile", f"{f['t']}/afile/v.prof"],
+     "afile/v.prof: cannot write it"),
+    ("companion --profile in a folder nobody can write",
+     lambda f: ["companion", "--mission", f["ported"], "--aircraft", "1", "--autopilot",
+                "udpout://127.0.0.1:14999", "--profile", f"{f['ro']}/c.prof"],
+     "cannot write it"),
 ]
 
 
