@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from cpf_guidance.argtypes import positive_int
+from cpf_guidance.errors import InputError
 from cpf_guidance.outdir import check_writable_folder
 
 __all__ = ["register", "cmd_campaign"]
@@ -28,8 +29,9 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
         description=__doc__.split("\n\n")[1], formatter_class=argparse.RawDescriptionHelpFormatter)
     c.add_argument("campaign", help="campaign file (YAML; see docs/campaigns.md)")
     c.add_argument("--out", required=True, metavar="DIR",
-                   help="campaign folder (created; resumed if present; must be writable, "
-                        "checked by --dry-run too)")
+                   help="campaign folder (created; resumed if it is a campaign's, with its "
+                        "campaign.json; else it must be empty; must be writable; checked by "
+                        "--dry-run too)")
     c.add_argument("--scheduler", metavar="ADDRESS",
                    help="a running Dask scheduler (e.g. tcp://10.0.0.5:8786); default: a local "
                         "cluster")
@@ -44,6 +46,20 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     c.add_argument("--quiet", action="store_true", help="no progress display")
     c.set_defaults(func=cmd_campaign)
     return c
+
+
+def _refuse_foreign_folder(out: str) -> None:
+    """A campaign writes into a new or empty folder, or resumes in its own (campaign.json);
+    a folder of other files is refused (InputError naming what it holds), never written."""
+    p = Path(out).expanduser()
+    if not p.is_dir() or (p / "campaign.json").exists():
+        return
+    held = sorted(e.name for e in p.iterdir())
+    if held:
+        shown = ", ".join(held[:3]) + (", ..." if len(held) > 3 else "")
+        raise InputError(f"--out {out}: not empty and not a campaign folder (no campaign.json; "
+                         f"it holds {shown}): give a new or empty folder, or this campaign's "
+                         f"own to resume it")
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
@@ -62,6 +78,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     except CampaignError as exc:
         print(exc, file=sys.stderr)
         return EXIT_BAD_INPUT
+    _refuse_foreign_folder(args.out)
     out = check_writable_folder(args.out, "--out", create=not args.dry_run)
     states = scan_runs(out, plan)
     done = sum(s.status.done for s in states.values())
