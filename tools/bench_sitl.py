@@ -4,7 +4,9 @@
 By default it prints, in one run, the targets table: the floor (bare JSBSim: FGFDMExec.run()
 of the same trimmed cpfuav with its inner-loop system file, for the same aircraft, JSBSim
 rate and simulated time, nothing else in the loop; ``run_bare`` of bench_jsbsim_team.py) and
-each road's cost as a multiple of it, beside its target:
+each road's cost as a multiple of it, beside its target (the floor is measured just before
+and just after each road, the best of four bare runs, so that a machine whose speed drifts
+is compared with itself):
 
 - the lockstep SITL's frame loop (the vehicle's ``loop_wall_s``) of the base mission with 3
   aircraft at its guidance rate, the same at 50 Hz guidance, and with 10 aircraft (ring);
@@ -259,26 +261,46 @@ def targets(args) -> int:
                   model, None, plots=False)  # imports, caches
     for r in range(args.repeat):
         print(f"  repeat {r + 1}/{args.repeat}", file=sys.stderr)
-        # the floor is a minimum: the best of three (noise only ever adds time)
-        floor3, floor3_50, floor10 = (min(run_bare(m) for _ in range(3))
-                                      for m in (m3, m3_50, m10))
+        # the floor is a minimum (noise only ever adds time): for each road the best of two
+        # bare runs just before it and two just after, so that a machine whose speed drifts
+        # (other jobs, a neighbour on the host) is compared with itself
         want = set(args.only or [k for k, *_ in TARGETS])
         nan = math.nan
+
+        def beside(m, run):
+            f0 = min(run_bare(m) for _ in range(2))
+            value = run()
+            return value, min(f0, *(run_bare(m) for _ in range(2)))
+
         loop = total = nan
+        floor3 = floor3_50 = floor10 = nan
         if want & {"sitl_3_20hz", "session_overhead"}:
-            loop, total, ph = _sitl(m3, model)
+            (loop, total, ph), floor3 = beside(m3, lambda: _sitl(m3, model))
             phases.append(ph)
         runs["sitl_3_20hz"].append(loop / floor3)
-        runs["sitl_3_50hz"].append(_sitl(m3_50, model)[0] / floor3_50
-                                   if "sitl_3_50hz" in want else nan)
-        runs["sitl_10_ring"].append(_sitl(m10, model)[0] / floor10
-                                    if "sitl_10_ring" in want else nan)
-        runs["inproc_3"].append(_inproc_loop_s(m3, model, "autopilot") / floor3
-                                if "inproc_3" in want else nan)
+        if "sitl_3_50hz" in want:
+            loop50, floor3_50 = beside(m3_50, lambda: _sitl(m3_50, model)[0])
+            runs["sitl_3_50hz"].append(loop50 / floor3_50)
+        else:
+            runs["sitl_3_50hz"].append(nan)
+        if "sitl_10_ring" in want:
+            loop10, floor10 = beside(m10, lambda: _sitl(m10, model)[0])
+            runs["sitl_10_ring"].append(loop10 / floor10)
+        else:
+            runs["sitl_10_ring"].append(nan)
+        if "inproc_3" in want:
+            inproc, floor_in = beside(m3, lambda: _inproc_loop_s(m3, model, "autopilot"))
+            runs["inproc_3"].append(inproc / floor_in)
+            floor3 = floor_in if math.isnan(floor3) else min(floor3, floor_in)
+        else:
+            runs["inproc_3"].append(nan)
+        if math.isnan(floor3):
+            floor3 = min(run_bare(m3) for _ in range(3))
         steps = (args.duration * m3.guidance.rate_hz * len(m3.aircraft)
                  * round(m3.model.jsbsim.rate_hz / m3.guidance.rate_hz))
-        agent_s = _agent_step_s(uni) if "unicycle_step" in want else nan
-        runs["unicycle_step"].append(agent_s / (floor3 / steps))
+        agent_s, floor_a = beside(m3, lambda: _agent_step_s(uni)) if "unicycle_step" in want \
+            else (nan, nan)
+        runs["unicycle_step"].append(agent_s / (floor_a / steps))
         help_s = _cpf_help_s() if "session_overhead" in want else nan
         runs["session_overhead"].append((total - loop) / help_s)
         mem = {(d, p): nan for d in (100, 2000) for p in (False, True)}
@@ -292,15 +314,17 @@ def targets(args) -> int:
         for k, v in (("floor_3", floor3), ("floor_3_50", floor3_50), ("floor_10", floor10),
                      ("help_s", help_s), ("mem100", mem[100, False]),
                      ("mem2000", mem[2000, False]), ("mem100p", mem[100, True]),
-                     ("mem2000p", mem[2000, True]), ("jsbsim_step_us", floor3 / steps * 1e6),
+                     ("mem2000p", mem[2000, True]), ("jsbsim_step_us",
+                                                   (floor3 if math.isnan(floor_a) else floor_a)
+                                                   / steps * 1e6),
                      ("agent_step_us", agent_s * 1e6), ("sitl_total_s", total),
                      ("sitl_loop_s", loop)):
             extra[k].append(v)
     med = statistics.median if args.repeat > 2 else min  # of one or two: the best
     e = {k: med(v) for k, v in extra.items()}
     print(f"{path.name}, {args.duration:g} s simulated, JSBSim {m3.model.jsbsim.rate_hz:g} Hz, "
-          f"{'median' if args.repeat > 2 else 'best'} of {args.repeat}; the floor (best of 3 per "
-          f"repetition): bare JSBSim (FGFDMExec.run() of the same "
+          f"{'median' if args.repeat > 2 else 'best'} of {args.repeat}; the floor (best of 2 "
+          f"just before and 2 just after each road): bare JSBSim (FGFDMExec.run() of the same "
           f"cpfuav, trimmed, inner-loop system) for the same aircraft, rate and time = "
           f"{e['floor_3']:.2f} s (3 aircraft), {e['floor_3_50']:.2f} s (3, 50 Hz guidance), "
           f"{e['floor_10']:.2f} s (10)")
