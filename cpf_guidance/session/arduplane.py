@@ -529,7 +529,10 @@ def run_arduplane_session(opts: ArduPlaneOptions) -> dict[str, Any]:
     outcome, reason = RunOutcome.COMPLETED, ""
     t0_unix_us: int | None = None
     end_unix_us: int | None = None
+    # SIGINT too, explicitly: a session started with SIGINT ignored (a background job of a
+    # script) still stops on Ctrl-C or kill -INT, as cpf simulate does
     old_term = signal.signal(signal.SIGTERM, _raise_interrupted)
+    old_int = signal.signal(signal.SIGINT, _raise_interrupted)
     codes: dict[str, int] = {}
     try:
         try:
@@ -583,6 +586,7 @@ def run_arduplane_session(opts: ArduPlaneOptions) -> dict[str, Any]:
                     p.close()
     finally:
         signal.signal(signal.SIGTERM, old_term)
+        signal.signal(signal.SIGINT, old_int)
     if opts.progress:
         sys.stderr.write("\n")
     wall_s = time.perf_counter() - wall0

@@ -244,7 +244,7 @@ class _Interrupted(Exception):
     pass
 
 
-def _raise_interrupted(signum, frame):  # SIGTERM to the session: as Ctrl-C
+def _raise_interrupted(signum, frame):  # SIGTERM or SIGINT to the session: Ctrl-C
     raise _Interrupted(signum)
 
 
@@ -286,7 +286,10 @@ def run_session(opts: SessionOptions) -> dict[str, Any]:
     children: list[_Child] = []
     killed: dict[str, float] = {}  # companion name → simulated time of its kill
     outcome, reason = RunOutcome.COMPLETED, ""
+    # SIGINT too, explicitly: a session started with SIGINT ignored (a background job of a
+    # script) still stops on Ctrl-C or kill -INT, as cpf simulate does
     old_term = signal.signal(signal.SIGTERM, _raise_interrupted)
+    old_int = signal.signal(signal.SIGINT, _raise_interrupted)
     vehicle: _Child | None = None
     try:
         try:
@@ -320,6 +323,7 @@ def run_session(opts: SessionOptions) -> dict[str, Any]:
                 signal.signal(signal.SIGINT, previous)
     finally:
         signal.signal(signal.SIGTERM, old_term)
+        signal.signal(signal.SIGINT, old_int)
     if opts.progress:
         sys.stderr.write("\n")
     wall_s = time.perf_counter() - wall0

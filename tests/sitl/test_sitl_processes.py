@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from sitl_helpers import FIG3, ROOT, processes_mentioning, read_tlog, wait_no_processes
 
 from cpf_guidance.core.types import MessageKind
@@ -19,10 +20,13 @@ from cpf_guidance.session.inprocess import run_inprocess
 from cpf_guidance.session.sitl import SessionOptions, run_session
 
 
-def _start_cli(out: Path, *extra: str) -> subprocess.Popen:
+def _start_cli(out: Path, *extra: str, sigint: object = signal.SIG_DFL) -> subprocess.Popen:
+    """``cpf sitl`` with SIGINT at ``sigint`` when it starts (SIG_IGN: as a background job
+    of a script gets it; whatever the test runner itself was started with)."""
     return subprocess.Popen([sys.executable, "-m", "cpf_guidance", "sitl", FIG3, "--out", str(out),
                              "--no-plots", "--quiet", *extra], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, sigint))
 
 
 def _wait_for(pred, timeout_s: float, what: str) -> None:
@@ -74,9 +78,10 @@ def test_companion_stops_and_resumes_commanding_when_a_pilot_leaves_guided(tmp_p
     assert other["attitude_targets"] == 400  # the others flew on, every frame
 
 
-def test_ctrl_c_stops_every_child_and_writes_the_run_folder(tmp_path):
+@pytest.mark.parametrize("sigint", [signal.SIG_DFL, signal.SIG_IGN], ids=["sigint", "ignored"])
+def test_ctrl_c_stops_every_child_and_writes_the_run_folder(tmp_path, sigint):
     out = tmp_path / "run"
-    p = _start_cli(out, "--realtime", "--duration", "60")
+    p = _start_cli(out, "--realtime", "--duration", "60", sigint=sigint)
     try:
         _wait_for(lambda: len(_running_companions(out)) == 3 and all(
             (out / "logs" / f"status_{i}.rec").exists() for i in (1, 2, 3)), 300,
