@@ -226,7 +226,7 @@ class VehicleProcess:
         self.link_counts: dict[int, dict[int, int]] = {}
         self._kills: list[tuple[int, int]] = []  # (aircraft, t_us) not reported yet
         self.truth_rec: dict = {}
-        self._truth_keys: dict[int, tuple[str, ...]] = {}  # the columns of truth_rec[aid]
+        self._truth_keys: dict[int, tuple[str, ...]] = {}  # truth columns of truth_rec[aid]
         self.outcome, self.reason = RunOutcome.COMPLETED, ""
         self.mismatched: set[int] = set()  # aircraft whose companion's lockstep is not ours
         self.loop_wall_s = 0.0
@@ -474,24 +474,25 @@ class VehicleProcess:
         if fo.kind is Delivery.TELEMETRY:
             rep, tel = packed if packed is not None else self._pack(h, fo)
             counts = self._link_counts(h)
-            frames = rep + tel + [enc(m) for m in counts]
-            if h.tlog is not None:
-                h.tlog.write_frames(t_us, frames)
-            out = b"".join(frames), b"".join(tel)
-            h.frame = ([*fo.replies, *fo.telemetry, *counts], out[0], Datagram.TELEMETRY)
-            return out
+            to_companion = self._logged(h, t_us, rep + tel + [enc(m) for m in counts])
+            h.frame = ([*fo.replies, *fo.telemetry, *counts], to_companion, Datagram.TELEMETRY)
+            return to_companion, b"".join(tel)
         to_mirrors = b"".join(enc(m) for m in fo.to_mirrors)
         if fo.kind is Delivery.TICK and self.opts.lockstep:
             h.ticks += 1
             body = [*fo.replies, *self._link_counts(h), lockstep_tick(fo.autopilot_us, h.aid)]
-            frames = [enc(m) for m in body]
-            if h.tlog is not None:
-                h.tlog.write_frames(t_us, frames)
-            to_companion = b"".join(frames)
+            to_companion = self._logged(h, t_us, [enc(m) for m in body])
             h.frame = (body, to_companion, Datagram.TICK)
             return to_companion, to_mirrors
         h.frame = None
         return b"", to_mirrors
+
+    @staticmethod
+    def _logged(h: Hosted, t_us: int, frames: list[bytes]) -> bytes:
+        """The datagram of ``frames`` to the companion, its frames in ``h``'s tlog first."""
+        if h.tlog is not None:
+            h.tlog.write_frames(t_us, frames)
+        return b"".join(frames)
 
     @staticmethod
     def _pack(h: Hosted, fo: FrameOut) -> tuple[list[bytes], list[bytes]]:
@@ -518,12 +519,12 @@ class VehicleProcess:
             rec = self.truth_rec[aid] = RecordWriter(
                 self.opts.log_dir / f"truth_{aid}.rec", ["t_us", "altitude_cmd_m", *truth],
                 {"aircraft": aid})
-        if tuple(truth) == self._truth_keys.get(aid):  # the same columns as ever (fast)
+            self._truth_keys[aid] = tuple(truth)
+        if tuple(truth) == self._truth_keys[aid]:  # the file's columns, in order (fast)
             rec.write([float(t_us), row.altitude_cmd_m, *truth.values()])
-            return
-        self._truth_keys[aid] = tuple(rec.columns[2:])
-        rec.write([float(t_us), row.altitude_cmd_m,
-                   *(truth.get(c, float("nan")) for c in rec.columns[2:])])
+        else:
+            rec.write([float(t_us), row.altitude_cmd_m,
+                       *(truth.get(c, float("nan")) for c in self._truth_keys[aid])])
 
     # ------------------------------------------------------------------ loops
     def run_lockstep(self, signals: StopSignals, report: JsonLines | None) -> None:
@@ -531,8 +532,8 @@ class VehicleProcess:
         the frame takes its commands, flies on, draws its next frame's telemetry and encodes
         it at once (the world's per-aircraft steps), while the other companions still
         compute: the frames are the same, in less wall time; the neighbours' coordination
-        counts, known at the barrier, come last in the datagram. The next frame's datagrams go out once
-        every aircraft has flown on. A next frame that brings an aircraft a pilot's mode
+        counts, known at the barrier, come last in the datagram. The next frame's datagrams go
+        out once every aircraft has flown on. A next frame that brings an aircraft a pilot's mode
         change or its companion's kill begins in order, with the others."""
         hosted = list(self.hosted.values())
         if not self._wait(signals, lambda: all(h.started for h in hosted),
@@ -547,7 +548,7 @@ class VehicleProcess:
         flown: set[int] = set()  # aircraft done with the current frame
         drawn: dict[int, FrameOut] = {}  # the next frame, begun and drawn already
         packed: dict[int, tuple[list[bytes], list[bytes]]] = {}  # and encoded (unsigned)
-        early_s = [0.0, 0.0, 0.0]  # this frame's flying: next telemetry, commands, advance
+        early_s = [0.0, 0.0, 0.0]  # the run's flying so far: next telemetry, commands, advance
 
         def fly_on(h: Hosted, t_us: int) -> None:
             aid = h.aid
@@ -579,7 +580,7 @@ class VehicleProcess:
                 # companion, which may take this core; the others should be on their way
                 out = []
                 for h in hosted:
-                    fo = drawn.pop(h.aid, None) or world.frame_out_one(h.aid, t_us)
+                    fo = drawn.pop(h.aid) if h.aid in drawn else world.frame_out_one(h.aid, t_us)
                     out.append(self._frame_datagrams(h, t_us, fo, packed.pop(h.aid, None)))
                 flown.clear()
                 early = sum(early_s)

@@ -62,7 +62,7 @@ from cpf_guidance.vehicles.base import Vehicle
 from cpf_guidance.wire import cpfmav
 
 __all__ = ["LinkState", "Delivery", "FrameOut", "LogRow", "VehicleFailure", "StandInWorld",
-           "advance_all", "failure_of", "vehicle_failure"]
+           "advance_all", "failure_of", "first_failed", "vehicle_failure"]
 
 Messages = tuple[cpfmav.MAVLink_message, ...]
 
@@ -142,15 +142,18 @@ def vehicle_failure(aid: int, why: str, t_us: int, detail: str = "") -> VehicleF
     return VehicleFailure(aid, outcome, reason)
 
 
+def first_failed(vehicles: Mapping[int, Vehicle]) -> int | None:
+    """The id of the first vehicle (in the mapping's order) whose flight is lost (its
+    ``outcome()`` is not None), None if none is."""
+    return next((aid for aid, veh in vehicles.items() if veh.outcome() is not None), None)
+
+
 def advance_all(vehicles: Mapping[int, Vehicle], frame_us: int) -> int | None:
     """Advance every vehicle by one frame (in the mapping's order); the id of the first that
-    failed (its ``outcome()`` is not None), None if none did."""
-    failed = None
-    for aid, veh in vehicles.items():
+    failed (:func:`first_failed`), None if none did."""
+    for veh in vehicles.values():
         veh.advance(frame_us)
-        if failed is None and veh.outcome() is not None:
-            failed = aid
-    return failed
+    return first_failed(vehicles)
 
 
 def failure_of(aid: int, vehicle: Vehicle, t_us: int) -> VehicleFailure:
@@ -311,7 +314,7 @@ class StandInWorld:
         """Frame ``t_us`` done, every aircraft advanced (:meth:`end_one`): the failure that
         ends the run (the first failed aircraft in id order), or None."""
         self.frames_done += 1
-        for aid, a in self._air.items():
-            if a.standin.vehicle.outcome() is not None:
-                return failure_of(aid, a.standin.vehicle, t_us + self.frame_us)
-        return None
+        vehicles = {aid: a.standin.vehicle for aid, a in self._air.items()}
+        failed = first_failed(vehicles)
+        return None if failed is None else failure_of(failed, vehicles[failed],
+                                                      t_us + self.frame_us)
