@@ -23,7 +23,8 @@ from pathlib import Path
 
 from cpf_guidance.errors import InputError
 
-__all__ = ["RUN_FOLDER_FILES", "check_writable_folder", "prepare_run_folder"]
+__all__ = ["RUN_FOLDER_FILES", "check_writable_folder", "prepare_run_folder",
+           "refuse_foreign_campaign_folder"]
 
 #: The files a run writes at the top of its folder (session/runfolder.py, session/sitl.py).
 RUN_FOLDER_FILES = frozenset({"summary.json", "mission.yaml", "timeseries.csv", "events.csv",
@@ -62,6 +63,25 @@ def check_writable_folder(path: str | os.PathLike[str], option: str = "--out", *
     return p
 
 
+def _listed(names: list[str]) -> str:
+    """The first names of a folder's entries, for a message ("a, b, c, ...")."""
+    return ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
+
+
+def refuse_foreign_campaign_folder(path: str | os.PathLike[str], option: str = "--out") -> None:
+    """A campaign writes into a new or empty folder, or resumes in its own (it holds
+    ``campaign.json``); a folder of other files is refused (:class:`InputError` naming what
+    it holds), never written."""
+    p = Path(path).expanduser()
+    if not p.is_dir() or (p / "campaign.json").exists():
+        return
+    held = sorted(e.name for e in p.iterdir())
+    if held:
+        raise InputError(f"{option} {path}: not empty and not a campaign folder (no "
+                         f"campaign.json; it holds {_listed(held)}): give a new or empty "
+                         f"folder, or this campaign's own to resume it")
+
+
 def prepare_run_folder(path: str | os.PathLike[str], option: str = "--out") -> Path:
     """A run folder ready for a new run's files (see the module): checked, created, and
     cleared of an earlier run's files. Raises :class:`InputError`."""
@@ -70,9 +90,8 @@ def prepare_run_folder(path: str | os.PathLike[str], option: str = "--out") -> P
     ours = {n for n in entries if n in RUN_FOLDER_FILES or n in RUN_FOLDER_DIRS}
     foreign = sorted(entries - ours)
     if foreign and "summary.json" not in entries:
-        shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
         raise InputError(f"{option} {path}: the folder is not empty and is not a run folder "
-                         f"(it holds {shown}); give a new or empty folder")
+                         f"(it holds {_listed(foreign)}); give a new or empty folder")
     try:
         for name in ours:
             entry = p / name

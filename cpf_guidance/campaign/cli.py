@@ -14,8 +14,7 @@ import sys
 from pathlib import Path
 
 from cpf_guidance.argtypes import positive_int
-from cpf_guidance.errors import InputError
-from cpf_guidance.outdir import check_writable_folder
+from cpf_guidance.outdir import check_writable_folder, refuse_foreign_campaign_folder
 
 __all__ = ["register", "cmd_campaign"]
 
@@ -48,20 +47,6 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return c
 
 
-def _refuse_foreign_folder(out: str) -> None:
-    """A campaign writes into a new or empty folder, or resumes in its own (campaign.json);
-    a folder of other files is refused (InputError naming what it holds), never written."""
-    p = Path(out).expanduser()
-    if not p.is_dir() or (p / "campaign.json").exists():
-        return
-    held = sorted(e.name for e in p.iterdir())
-    if held:
-        shown = ", ".join(held[:3]) + (", ..." if len(held) > 3 else "")
-        raise InputError(f"--out {out}: not empty and not a campaign folder (no campaign.json; "
-                         f"it holds {shown}): give a new or empty folder, or this campaign's "
-                         f"own to resume it")
-
-
 def cmd_campaign(args: argparse.Namespace) -> int:
     from cpf_guidance.campaign.execute import (
         CampaignLocked,
@@ -78,7 +63,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     except CampaignError as exc:
         print(exc, file=sys.stderr)
         return EXIT_BAD_INPUT
-    _refuse_foreign_folder(args.out)
+    refuse_foreign_campaign_folder(args.out, "--out")
     out = check_writable_folder(args.out, "--out", create=not args.dry_run)
     states = scan_runs(out, plan)
     done = sum(s.status.done for s in states.values())
