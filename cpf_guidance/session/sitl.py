@@ -5,7 +5,9 @@
    to ``DIR/session.key`` (mode 0600), and without ``security.signing_epoch_unix_s`` the
    wall clock at the start becomes the signing epoch; the mission with all that filled in
    is written to ``DIR/session_mission.yaml``, and that file is what every child loads (so
-   every coordination link of a session is signed).
+   every coordination link of a session is signed). A picked port is only free when
+   picked: if a child cannot bind it (another program took it in between), the session
+   starts again on fresh ports (:func:`run_session`).
 2. Children (``sys.executable -m cpf_guidance ...``, each in its own process group, each
    killed by the kernel if the session dies, and told ``--exit-with-parent``): one ``cpf vehicle`` hosting every stand-in,
    and one ``cpf companion`` per aircraft, all started at once: a companion imports and
@@ -37,9 +39,11 @@
 from __future__ import annotations
 
 import atexit
+import errno
 import json
 import math
 import os
+import re
 import select
 import signal
 import subprocess
@@ -264,13 +268,15 @@ def prepare_session(mission: Mission, out: Path, host: str) -> tuple[Mission, Pa
     return mission, session_mission
 
 
-def run_session(opts: SessionOptions) -> dict[str, Any]:
-    """Run one SITL session and write its run folder; returns the summary."""
-    out = Path(opts.out)
-    model = opts.model or opts.mission.model.default
-    mission, session_mission = prepare_session(opts.mission, out, opts.host)
-    logs, tlogs = out / "logs", out / "tlogs"
-    wall0 = time.perf_counter()
+#: how often a session starts again when another program took one of the ports it picked
+#: before a child could bind it (see :func:`_port_taken`)
+START_ATTEMPTS = 3
+
+
+def _children_argv(opts: SessionOptions, model: str, mission: Mission, session_mission: Path
+                   ) -> list[tuple[str, list[str]]]:
+    """(name, argv) of the vehicle process, then of each companion."""
+    logs, tlogs = Path(opts.out) / "logs", Path(opts.out) / "tlogs"
     py = [sys.executable, "-m", "cpf_guidance"]
     vehicle_argv = [*py, "vehicle", str(session_mission), "--model", model,
                     *(["--realtime", "--wait-companions"] if opts.realtime else ["--lockstep"]),
@@ -283,44 +289,99 @@ def run_session(opts: SessionOptions) -> dict[str, Any]:
         vehicle_argv += ["--lockstep-timeout", repr(float(opts.lockstep_timeout_s))]
     if opts.profile_dir is not None:
         vehicle_argv += ["--profile", str(Path(opts.profile_dir) / "vehicle.prof")]
-    children: list[_Child] = []
+    out = [("vehicle", vehicle_argv)]
+    for a in mission.aircraft:
+        argv = [*py, "companion", "--mission", str(session_mission), "--aircraft",
+                str(a.id), "--autopilot",
+                f"udpout://{opts.host}:{a.link.autopilot_port}",
+                "--log-dir", str(logs), "--tlog-dir", str(tlogs),
+                "--no-autopilot-tlog", "--report-json", "--exit-with-parent",
+                "--wait-go"]
+        if not opts.realtime:
+            argv.append("--lockstep")
+        if opts.profile_dir is not None:
+            argv += ["--profile", str(Path(opts.profile_dir) / f"companion_{a.id}.prof")]
+        out.append((f"companion_{a.id}", argv))
+    return out
+
+
+def _picked_ports(given: Mission, session: Mission) -> set[int]:
+    """The ports the session picked (those ``given`` left null)."""
+    def ports(m: Mission) -> set[int]:
+        return {p for a in m.aircraft for p in (a.link.autopilot_port, a.link.coordination_port)
+                if p is not None}
+    return ports(session) - ports(given)
+
+
+_TAKEN = re.compile(r"cannot listen on UDP \S+?:(\d+)\b.*?: " + re.escape(
+    os.strerror(errno.EADDRINUSE)))
+
+
+def _port_taken(children: Sequence[_Child], vehicle: _Child, picked: set[int]) -> int | None:
+    """The port, of those the session ``picked``, that a child could not bind because
+    another program had taken it in between (the child says so on stderr and exits), as
+    long as no frame has been flown; else None."""
+    if "frame" in vehicle.last:
+        return None
+    for c in children:
+        if c.running:
+            continue
+        for m in _TAKEN.finditer(c.stderr_tail()):
+            if int(m.group(1)) in picked:
+                return int(m.group(1))
+    return None
+
+
+def run_session(opts: SessionOptions) -> dict[str, Any]:
+    """Run one SITL session and write its run folder; returns the summary.
+
+    Free ports are picked by binding port 0 and closing again, so another program may take
+    one before the child that needs it binds it (a busy machine, tests in parallel): then
+    the session stops its children and starts again on fresh ports, at most
+    :data:`START_ATTEMPTS` times in all."""
+    out = Path(opts.out)
+    model = opts.model or opts.mission.model.default
+    wall0 = time.perf_counter()
     killed: dict[str, float] = {}  # companion name → simulated time of its kill
     outcome, reason = RunOutcome.COMPLETED, ""
+    codes: dict[str, int] = {}
     # SIGINT too, explicitly: a session started with SIGINT ignored (a background job of a
     # script) still stops on Ctrl-C or kill -INT, as cpf simulate does
     old_term = signal.signal(signal.SIGTERM, _raise_interrupted)
     old_int = signal.signal(signal.SIGINT, _raise_interrupted)
-    vehicle: _Child | None = None
     try:
-        try:
-            vehicle = _Child("vehicle", vehicle_argv, logs, batch=not opts.realtime)
-            children.append(vehicle)
-            for a in mission.aircraft:
-                argv = [*py, "companion", "--mission", str(session_mission), "--aircraft",
-                        str(a.id), "--autopilot",
-                        f"udpout://{opts.host}:{a.link.autopilot_port}",
-                        "--log-dir", str(logs), "--tlog-dir", str(tlogs),
-                        "--no-autopilot-tlog", "--report-json", "--exit-with-parent",
-                        "--wait-go"]
-                if not opts.realtime:
-                    argv.append("--lockstep")
-                if opts.profile_dir is not None:
-                    argv += ["--profile", str(Path(opts.profile_dir) / f"companion_{a.id}.prof")]
-                children.append(_Child(f"companion_{a.id}", argv, logs,
-                                       batch=not opts.realtime, gated=True))
-            outcome, reason = _wait_ready(vehicle, opts.start_timeout_s)
-            if outcome is RunOutcome.COMPLETED:
-                for c in children[1:]:
-                    c.go()
-                outcome, reason = _supervise(vehicle, children, mission, opts, wall0, killed)
-        except (KeyboardInterrupt, _Interrupted):
-            outcome, reason = RunOutcome.INTERRUPTED, "interrupted (Ctrl-C or SIGTERM)"
-        finally:
-            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # let the clean-up finish
+        for attempt in range(1, START_ATTEMPTS + 1):
+            mission, session_mission = prepare_session(opts.mission, out, opts.host)
+            logs = out / "logs"
+            children: list[_Child] = []
+            killed.clear()
+            outcome, reason = RunOutcome.COMPLETED, ""
+            taken = None
             try:
-                codes = _stop_children(children, opts.stop_grace_s, frozenset(killed))
+                for name, argv in _children_argv(opts, model, mission, session_mission):
+                    children.append(_Child(name, argv, logs, batch=not opts.realtime,
+                                           gated=name != "vehicle"))
+                vehicle = children[0]
+                outcome, reason = _wait_ready(vehicle, opts.start_timeout_s)
+                if outcome is RunOutcome.COMPLETED:
+                    for c in children[1:]:
+                        c.go()
+                    outcome, reason = _supervise(vehicle, children, mission, opts, wall0,
+                                                 killed)
+                if outcome is RunOutcome.CHILD_DIED and attempt < START_ATTEMPTS:
+                    taken = _port_taken(children, vehicle, _picked_ports(opts.mission, mission))
+            except (KeyboardInterrupt, _Interrupted):
+                outcome, reason = RunOutcome.INTERRUPTED, "interrupted (Ctrl-C or SIGTERM)"
             finally:
-                signal.signal(signal.SIGINT, previous)
+                previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # let the clean-up finish
+                try:
+                    codes = _stop_children(children, opts.stop_grace_s, frozenset(killed))
+                finally:
+                    signal.signal(signal.SIGINT, previous)
+            if taken is None:
+                break
+            sys.stderr.write(f"sitl: UDP port {taken} was taken by another program before a "
+                             f"child could bind it; starting again on fresh ports\n")
     finally:
         signal.signal(signal.SIGTERM, old_term)
         signal.signal(signal.SIGINT, old_int)

@@ -14,7 +14,7 @@ import pytest
 from sitl_helpers import FIG3, ROOT, sigkill_when_ready, wait_no_processes
 
 from cpf_guidance.wire.drops import ENV
-from cpf_guidance.mission import load_mission
+from cpf_guidance.mission import load_mission, parse_mission
 from cpf_guidance.session.sitl import SessionOptions, run_session
 
 SHORT = ["coordination.mu_m=0.01", "session.duration_s=2"]
@@ -77,3 +77,42 @@ def test_a_vehicle_that_dies_before_it_is_ready_ends_the_session_and_its_waiting
     assert set(s["session"]["exit_codes"]) == {"vehicle", "companion_1", "companion_2",
                                                "companion_3"}
     assert wait_no_processes(str(out)) == []
+
+
+@pytest.mark.parametrize("which", ["link.autopilot_port", "link.coordination_port"])
+def test_a_port_taken_before_its_child_binds_it_starts_the_session_again(tmp_path, monkeypatch,
+                                                                         capfd, which):
+    """A port the session picked, taken by another program before the vehicle (autopilot
+    port) or a companion (coordination port) binds it: that child exits, the session stops
+    the others and starts again on fresh ports; the run completes and says why it started
+    twice. (The test makes the first pick hand out a port it holds itself.)"""
+    import socket
+
+    from cpf_guidance.session import sitl
+
+    holder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    holder.bind(("127.0.0.1", 0))
+    held = holder.getsockname()[1]
+    real = sitl.assign_ports
+    calls = []
+
+    def first_pick_hands_out_the_held_port(mission, host="127.0.0.1"):
+        picked = real(mission, host)
+        calls.append(picked)
+        if len(calls) > 1:
+            return picked
+        data = picked.model_dump(mode="json", by_alias=True)
+        data["aircraft"][0]["link"][which.split(".")[1]] = held
+        return parse_mission(data, "session mission")
+
+    monkeypatch.setattr(sitl, "assign_ports", first_pick_hands_out_the_held_port)
+    try:
+        s = run_session(SessionOptions(load_mission(FIG3, SHORT), tmp_path / "run", plots=False))
+    finally:
+        holder.close()
+    assert s["outcome"] == "completed", s["reason"]
+    assert len(calls) == 2  # picked twice: the second start's ports are fresh ones
+    ports = s["session"]["ports"]
+    assert held not in {p for a in ports.values() for p in a.values()}
+    assert f"sitl: UDP port {held} was taken by another program" in capfd.readouterr().err
+    assert s["session"]["frames"] == 200  # 2 s at 100 Hz: the second start flew it all
