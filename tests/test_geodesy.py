@@ -113,3 +113,21 @@ def test_hot_path_matches_general_functions(origin: GeodeticOrigin,
     assert (n, e, a) == pytest.approx(ltp.geodetic_to_local(lat, lon, h), abs=1e-9)
     m = ltp.ned_axes_at(lat, lon)
     assert (m00, m01, m10, m11) == pytest.approx((m[0], m[1], m[3], m[4]), abs=1e-12)
+
+
+@settings(max_examples=300, deadline=None)
+@given(origins, offsets)
+def test_local_to_geodetic_is_the_iteration_of_ned_to_geodetic_bit_for_bit(
+        origin: GeodeticOrigin, off: tuple[float, float, float]) -> None:
+    """The written-out local_to_geodetic (every aircraft, every frame) gives exactly what
+    solving h(d) = h0 by steps of ned_to_geodetic gives (the same floats, ==)."""
+    ltp = LocalTangentPlane(origin)
+    n, e, a = off
+    d = (n * n + e * e) / (2.0 * WGS84_A_M)
+    lat = lon = 0.0
+    for _ in range(6):
+        lat, lon, h = ltp.ned_to_geodetic(n, e, d)
+        if abs(h - origin.alt_m) < 1e-9:
+            break
+        d += h - origin.alt_m
+    assert ltp.local_to_geodetic(n, e, a) == (lat, lon, origin.alt_m + a)

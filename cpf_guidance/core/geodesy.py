@@ -47,6 +47,10 @@ WGS84_F = 1.0 / 298.257223563
 _E2 = WGS84_F * (2.0 - WGS84_F)  # first eccentricity squared
 _B_M = WGS84_A_M * (1.0 - WGS84_F)
 _EP2 = _E2 / (1.0 - _E2)  # second eccentricity squared
+# products of those as ecef_to_geodetic's expressions form them (left to right)
+_ONE_F = 1.0 - WGS84_F
+_EP2_B = _EP2 * _B_M
+_E2_A = _E2 * WGS84_A_M
 
 
 @dataclass(frozen=True, slots=True)
@@ -186,14 +190,40 @@ class LocalTangentPlane:
 
     def local_to_geodetic(self, north_m: float, east_m: float,
                           alt_m: float) -> tuple[float, float, float]:
-        """Geodetic latitude, longitude (deg) and height (m) of a local-frame point."""
+        """Geodetic latitude, longitude (deg) and height (m) of a local-frame point.
+
+        The point (north, east, d) of the tangent plane's normal line that lies at the
+        origin's height: h(d) = h0 solved with dh/dd = -cos(angle between normals) ~ -1,
+        each step :meth:`ned_to_geodetic` (its very operations, written out in one place:
+        this runs for every aircraft at every frame, and the result is bit for bit the one
+        of calling it)."""
         h0 = self.origin.alt_m
-        # the point (north, east, d) of the tangent plane's normal line that lies at the
-        # origin's height: solve h(d) = h0, with dh/dd = -cos(angle between normals) ~ -1
+        x0, y0, z0 = self._ecef0
+        r = self._rot
+        # ned_to_ecef's sums, left to right: the part without d does not change
+        xa = x0 + r[0] * north_m + r[3] * east_m
+        ya = y0 + r[1] * north_m + r[4] * east_m
+        za = z0 + r[2] * north_m + r[5] * east_m
+        r6, r7, r8 = r[6], r[7], r[8]
+        sin, cos, atan2 = math.sin, math.cos, math.atan2
         d = (north_m * north_m + east_m * east_m) / (2.0 * WGS84_A_M)
         lat = lon = 0.0
         for _ in range(6):
-            lat, lon, h = self.ned_to_geodetic(north_m, east_m, d)
+            x, y, z = xa + r6 * d, ya + r7 * d, za + r8 * d
+            # ecef_to_geodetic
+            p = math.hypot(x, y)
+            lon = atan2(y, x)
+            beta = atan2(z, p * _ONE_F)
+            phi = 0.0
+            for _ in range(3):
+                sb, cb = sin(beta), cos(beta)
+                phi = atan2(z + _EP2_B * sb * sb * sb, p - _E2_A * cb * cb * cb)
+                beta = atan2(_ONE_F * sin(phi), cos(phi))
+            sl, cl = sin(phi), cos(phi)
+            n = WGS84_A_M / math.sqrt(1.0 - _E2 * sl * sl)
+            h = p * cl + z * sl - n * (1.0 - _E2 * sl * sl)
+            lat = math.degrees(phi)
+            lon = math.degrees(lon)
             err = h - h0
             if abs(err) < 1e-9:
                 break
