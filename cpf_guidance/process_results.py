@@ -248,9 +248,10 @@ class StandInLinkResult(_Json):
 @dataclass(frozen=True)
 class VehicleResult(_Json):
     """What ``cpf vehicle`` writes at its end (``vehicle.json``): why its world's run ended,
-    how far it got (``frames`` of ``frames_planned``, each ``frame_us`` long), the wall time
-    of its loop and, in lockstep, of each phase of the frames (``phases_s``), the test
-    hook's drops by ``"kind:aircraft"``, and each hosted aircraft's :class:`StandInLinkResult`."""
+    how far it got (``frames`` of ``frames_planned``, each ``frame_us`` long), the wall and
+    CPU time of its loop and, in lockstep, the wall time of each phase of the frames
+    (``phases_s``), the test hook's drops by ``"kind:aircraft"``, and each hosted aircraft's
+    :class:`StandInLinkResult`."""
 
     outcome: RunOutcome
     reason: str
@@ -260,6 +261,7 @@ class VehicleResult(_Json):
     frames_planned: int
     frame_us: int
     loop_wall_s: float
+    loop_cpu_s: float  # the process's CPU time (user + system) in that loop
     overruns: int  # real time: frames that ended more than a frame late
     aircraft: Mapping[int, StandInLinkResult]
     phases_s: Mapping[str, float]

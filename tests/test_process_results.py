@@ -58,7 +58,7 @@ def _vehicle() -> VehicleResult:
     return VehicleResult(
         outcome=RunOutcome.STALL, reason="aircraft 2: stalled at t = 3.1 s", model="jsbsim",
         lockstep=True, frames=31, frames_planned=600, frame_us=100_000,
-        loop_wall_s=0.1 + 0.2, overruns=0,
+        loop_wall_s=0.1 + 0.2, loop_cpu_s=0.25, overruns=0,
         aircraft={1: _standin(), 2: _standin(port=14560, killed_at_s=2.5, kernel_drops=0)},
         phases_s={"send": 1e-3 / 3, "commands": 0.0}, test_drops={"telemetry:1": 2})
 

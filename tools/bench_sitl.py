@@ -198,8 +198,9 @@ def _sitl(mission, model: str) -> tuple[float, float, dict]:
         raise RuntimeError(f"sitl {mission.name}: {s['outcome']}: {s['reason']}")
     sess = s["session"]
     frames = max(sess["frames"], 1)
-    return sess["loop_wall_s"], total, {k: v / frames * 1e6
-                                        for k, v in sess.get("phases_s", {}).items()}
+    per_frame = {k: v / frames * 1e6 for k, v in sess.get("phases_s", {}).items()}
+    per_frame["vehicle_cpu"] = sess.get("loop_cpu_s", {}).get("vehicle", math.nan) / frames * 1e6
+    return sess["loop_wall_s"], total, per_frame
 
 
 def _agent_step_s(mission, repeat: int = 3) -> float:
@@ -343,7 +344,8 @@ def targets(args) -> int:
           f"{e['mem100p']:.0f} / {e['mem2000p']:.0f} MB with plots")
     if not phases:
         return 0
-    print("where a lockstep frame of the SITL goes (3 aircraft, vehicle process, µs per frame):")
+    print("where a lockstep frame of the SITL goes (3 aircraft, vehicle process, µs per frame; "
+          "the phases in wall time, vehicle_cpu the process's CPU time in the loop):")
     print("  " + ", ".join(f"{k} {med(p[k] for p in phases):.0f}" for k in phases[0]))
     return 0
 

@@ -230,6 +230,7 @@ class VehicleProcess:
         self.outcome, self.reason = RunOutcome.COMPLETED, ""
         self.mismatched: set[int] = set()  # aircraft whose companion's lockstep is not ours
         self.loop_wall_s = 0.0
+        self.loop_cpu_s = 0.0  # this process's CPU time in its loop (benchmarks)
         self.phases_s = [0.0] * len(PHASES)  # lockstep: wall time per phase of the frames
         self.overruns = 0
         self._parent = ParentWatch(opts.exit_with_parent)
@@ -540,7 +541,7 @@ class VehicleProcess:
                           self.opts.start_timeout_s, -1, "companion start (CPF_LOCKSTEP_ACK)"):
             return
         self.world.start({h.aid: h.start_batch for h in hosted})
-        wall0 = time.perf_counter()
+        wall0, cpu0 = time.perf_counter(), time.process_time()
         frame = self.frame_us
         last_us = (self.n_frames - 1) * frame
         world = self.world
@@ -617,6 +618,7 @@ class VehicleProcess:
                                  wall_s=time.perf_counter() - wall0)
         finally:
             self.loop_wall_s = time.perf_counter() - wall0
+            self.loop_cpu_s = time.process_time() - cpu0
             T[0] += early_s[0]
             T[3] += early_s[1]
             T[4] += early_s[2]
@@ -629,7 +631,7 @@ class VehicleProcess:
                 signals, lambda: all(h.companion is not None for h in hosted),
                 self.opts.start_timeout_s, -1, "message from the companion"):
             return
-        wall0 = time.perf_counter()
+        wall0, cpu0 = time.perf_counter(), time.process_time()
         try:
             for k in range(self.n_frames):
                 t_us = k * frame
@@ -668,6 +670,7 @@ class VehicleProcess:
                         return
         finally:
             self.loop_wall_s = time.perf_counter() - wall0
+            self.loop_cpu_s = time.process_time() - cpu0
 
     # ------------------------------------------------------------------ results
     def result(self) -> VehicleResult:
@@ -695,7 +698,7 @@ class VehicleProcess:
             outcome=self.outcome, reason=self.reason, model=self.opts.model,
             lockstep=self.opts.lockstep, frames=self.world.frames_done,
             frames_planned=self.n_frames, frame_us=self.frame_us,
-            loop_wall_s=self.loop_wall_s, overruns=self.overruns, aircraft=aircraft,
+            loop_wall_s=self.loop_wall_s, loop_cpu_s=self.loop_cpu_s, overruns=self.overruns, aircraft=aircraft,
             phases_s=dict(zip(PHASES, self.phases_s)),
             test_drops=self.drops.report() if self.drops is not None else {})
 
