@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import operator
 import os
 import struct
 import time
@@ -102,7 +103,10 @@ def read_records(path: str | os.PathLike[str]) -> tuple[dict[str, Any], np.ndarr
 def status_row(t_us: int, status: AgentStatus | None) -> list[float]:
     if status is None:
         return [float(t_us), 0.0] + [math.nan] * len(_STATUS_FIELDS)
-    return [float(t_us), 1.0] + [float(getattr(status, f)) for f in _STATUS_FIELDS]
+    return [float(t_us), 1.0, *map(float, _status_values(status))]
+
+
+_status_values = operator.attrgetter(*_STATUS_FIELDS)  # every field, in column order
 
 
 def status_from_row(row: Sequence[float]) -> AgentStatus | None:

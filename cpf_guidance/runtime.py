@@ -177,10 +177,17 @@ class JsonLines:
         except (BrokenPipeError, ValueError):  # parent gone or closed the pipe
             pass
 
-    def maybe(self, **fields: Any) -> None:
+    def due(self) -> bool:
+        """True at most every ``every_s`` (the next one then scheduled): for a caller that
+        builds the fields of a line only when it is written (:meth:`now`)."""
         t = time.monotonic()
-        if t >= self._next:
-            self._next = t + self.every_s
+        if t < self._next:
+            return False
+        self._next = t + self.every_s
+        return True
+
+    def maybe(self, **fields: Any) -> None:
+        if self.due():
             self.now(**fields)
 
 

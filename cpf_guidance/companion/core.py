@@ -64,6 +64,7 @@ from dataclasses import dataclass, field
 
 from cpf_guidance.core.agent import Agent, AgentStatus
 from cpf_guidance.core.atmosphere import eas2tas_isa
+from cpf_guidance.core.frozen import builder
 from cpf_guidance.core.types import CoordMessage, Outbound, seconds
 from cpf_guidance.wire import cpfmav
 from cpf_guidance.wire.arduplane import PlaneMode
@@ -198,6 +199,9 @@ class _SpeedCommand:
         self.pending, self.accepted, self.sent_ms = 0, False, None
 
 
+_new_step = builder(CompanionStep)  # one per frame: without the frozen __init__'s cost
+
+
 def _finite_estimate(est) -> bool:
     return math.isfinite(est.north_m + est.east_m + est.alt_m + est.vn_mps + est.ve_mps
                          + est.airspeed_mps + est.roll_rad + est.yaw_rad + est.wind_n_mps
@@ -310,7 +314,7 @@ class CompanionCore:
             since = self._unheard_from_us
         if autopilot_us - since >= AUTOPILOT_TIMEOUT_US:
             return self.autopilot_lost(autopilot_us)
-        return CompanionStep(None, (), (), None, self.state, autopilot_us)  # no guidance
+        return _new_step(None, (), (), None, self.state, autopilot_us)  # no guidance
 
     def autopilot_lost(self, autopilot_us: int) -> CompanionStep:
         """Nothing from the autopilot for too long (``autopilot_us``: the autopilot time
@@ -325,7 +329,7 @@ class CompanionCore:
             self.state = EngageState.AUTOPILOT_LOST
             self._sent_airspeed = self._sent_altitude = None
             self._speed.forget()
-        return CompanionStep(t_us, (), tuple(out), None, self.state, autopilot_us)
+        return _new_step(t_us, (), tuple(out), None, self.state, autopilot_us)
 
     @property
     def eas2tas(self) -> float:
@@ -392,7 +396,7 @@ class CompanionCore:
                     self.state = EngageState.WAITING_CLOCK
             else:
                 self.counters.clock_held += 1
-            return CompanionStep(None, (), (), None, self.state, ap_us)
+            return _new_step(None, (), (), None, self.state, ap_us)
         self._last_t_us = t_us
         if self._held_news:
             inbox = [*self._held_news, *inbox]
@@ -418,7 +422,7 @@ class CompanionCore:
                 out += self.agent.absorb(t_s, inbox)
             elif inbox:
                 self.counters.dropped_before_engage += len(inbox)
-            return CompanionStep(t_us, (), tuple(out), None, self.state, ap_us)
+            return _new_step(t_us, (), tuple(out), None, self.state, ap_us)
         if self.state is EngageState.DISENGAGED:
             out = self.agent.reengage(t_s)
         self.state = EngageState.ENGAGED
@@ -435,11 +439,11 @@ class CompanionCore:
         if est is None or not _finite_estimate(est):
             # never fly on NaN: hold, say nothing (the autopilot lapses to loiter in 3 s)
             self.counters.invalid_telemetry += 1
-            return CompanionStep(t_us, (), tuple(out), None, self.state, ap_us)
+            return _new_step(t_us, (), tuple(out), None, self.state, ap_us)
         cmd, more = self.agent.step(t_s, est, inbox)
         if not math.isfinite(cmd.roll_rad + cmd.airspeed_mps + cmd.altitude_m):
             self.counters.invalid_telemetry += 1
-            return CompanionStep(t_us, (), tuple(out + more), None, self.state, ap_us)
+            return _new_step(t_us, (), tuple(out + more), None, self.state, ap_us)
         out += more
         ts, tc = cfg.target_system, cfg.autopilot_component_id
         to_ap.append(set_attitude_target_roll(cmd.roll_rad, now_ms, ts, tc))
@@ -460,8 +464,7 @@ class CompanionCore:
             to_ap.append(guided_change_altitude(alt, ts, tc, frame=cpfmav.MAV_FRAME_GLOBAL))
             self._sent_altitude = alt
             self.counters.altitude_commands += 1
-        return CompanionStep(t_us, tuple(to_ap), tuple(out), self.agent.status, self.state,
-                            ap_us)
+        return _new_step(t_us, tuple(to_ap), tuple(out), self.agent.status, self.state, ap_us)
 
     def session_shift_us(self, boot_us: int = 0) -> int:
         """Guidance time minus session time (µs) of this core when its autopilot booted

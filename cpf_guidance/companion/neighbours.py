@@ -120,6 +120,7 @@ class NeighbourLink:
         self._next_seq: dict[int, int] = {}  # destination → messages sent to it so far
         self._kept: dict[int, deque] = {}  # destination → (seq, Outbound) of the last sent
         self._announced: dict[int, int] = {}  # destination → count last announced
+        self._unannounced = False  # a count has changed since sent_counts_changed last ran
         self._have: dict[int, int] = {}  # sender → last number handed over in order
         self._early: dict[int, dict[int, tuple]] = {}  # sender → seq → (CoordMessage, raw)
         self._expected: dict[int, int] = {}  # sender → count announced through the barrier
@@ -149,6 +150,7 @@ class NeighbourLink:
                 continue
             seq = self._next_seq.get(ob.dest, 0) + 1
             self._next_seq[ob.dest] = seq
+            self._unannounced = True
             kept = self._kept.get(ob.dest)
             if kept is None:
                 kept = self._kept[ob.dest] = deque(maxlen=KEPT_PER_LINK)
@@ -171,6 +173,9 @@ class NeighbourLink:
     def sent_counts_changed(self) -> list[tuple[int, int]]:
         """(destination, messages sent to it so far) of each link whose count changed since
         the last call: what the lockstep ack announces (``CPF_LOCKSTEP_SENT``)."""
+        if not self._unannounced:  # nothing sent since the last call
+            return []
+        self._unannounced = False
         out = [(d, c) for d, c in sorted(self._next_seq.items()) if self._announced.get(d) != c]
         self._announced.update(out)
         return out
@@ -323,6 +328,9 @@ class NeighbourLink:
         coordination log is the same run after run).
         """
         self.poll(t_us)
+        if not self._pending:  # most frames: nothing to hand over, nothing late
+            self._last_drain_us = t_us
+            return []
         if self.lockstep:
             ready, keep = [], deque(maxlen=self._max_pending)
             for item in self._pending:

@@ -96,9 +96,9 @@ from cpf_guidance.wire.lockstep import (
     COORD_GIVE_UP_S,
     LOCKSTEP_SENT_ID,
     RCVBUF_BYTES,
+    LOCKSTEP_TICK_ID,
     RESEND,
     frame_time_us,
-    is_lockstep_tick,
     lockstep_ack,
     lockstep_sent,
     mismatch_from,
@@ -130,6 +130,7 @@ __all__ = [
 ]
 
 _GPI = cpfmav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+_STATUSTEXT = cpfmav.MAVLINK_MSG_ID_STATUSTEXT
 log = logging.getLogger(__name__)
 
 
@@ -241,18 +242,23 @@ class AutopilotLink:
         return self._sendto(data, Datagram.ACK)
 
     def receive(self, t_us: int) -> list[list[cpfmav.MAVLink_message]]:
-        """The autopilot's messages of each datagram (each read of a stream) waiting now."""
+        """The autopilot's messages of each datagram (each read of a stream) waiting now:
+        from its system and component, not addressed to another system (no target,
+        broadcast 0, or this companion). Each datagram is logged in one write."""
         out = []
         sysid, compid = self.autopilot
+        me = self.codec.system_id
         decode = self.codec.decode_stream if self.stream else self.codec.decode_datagram
-        while (item := self.sock.recv()) is not None:
+        tlog, recv = self.tlog, self.sock.recv
+        while (item := recv()) is not None:
             data, addr = item
+            msgs = decode(data).messages
+            if tlog is not None:
+                tlog.write_frames(t_us, [m.get_msgbuf() for m in msgs])
             mine = []
-            for m in decode(data).messages:
-                if self.tlog is not None:
-                    self.tlog.write(t_us, bytes(m.get_msgbuf()))
+            for m in msgs:
                 if m.get_srcSystem() == sysid and m.get_srcComponent() == compid \
-                        and self._for_us(m):
+                        and getattr(m, "target_system", 0) in (0, me):
                     mine.append(m)
                 else:
                     self.not_for_us[m.get_type()] += 1
@@ -269,11 +275,6 @@ class AutopilotLink:
                 self._peer_heard = time.monotonic()
             out.append(mine)
         return out
-
-    def _for_us(self, m: cpfmav.MAVLink_message) -> bool:
-        """Not addressed to another system (no target, broadcast 0, or this companion)."""
-        target = getattr(m, "target_system", 0)
-        return target in (0, self.codec.system_id)
 
     def rejects_by_reason(self) -> dict[str, int]:
         """What this link refused, by reason (codec rejects, the autopilot's identity from a
@@ -463,14 +464,16 @@ class CompanionProcess:
         core = self.core
         tick = None
         for m in msgs:
-            if is_lockstep_tick(m):
+            mid = m.get_msgId()
+            if mid == LOCKSTEP_TICK_ID:
                 if self.opts.lockstep:
                     tick = int(m.time_usec)
                 continue
-            standin_lockstep = mismatch_from(m)
-            if standin_lockstep is not None and standin_lockstep != self.opts.lockstep:
-                self.mismatch = standin_lockstep
-            if core.on_autopilot(m) and m.get_msgId() == _GPI:  # taken (time did not go back)
+            if mid == _STATUSTEXT:
+                standin_lockstep = mismatch_from(m)
+                if standin_lockstep is not None and standin_lockstep != self.opts.lockstep:
+                    self.mismatch = standin_lockstep
+            if core.on_autopilot(m) and mid == _GPI:  # taken (time did not go back)
                 self.t_us = core.heard_autopilot_us
                 self._streaming = self._startup_wall is not None  # at the rates we asked
                 self._last_gpi_wall = now
@@ -509,9 +512,9 @@ class CompanionProcess:
             self._answer(ap_us, out, n)
         else:
             self._send_autopilot(ap_us, out)
-        if self.report is not None:
-            self.report.maybe(aircraft=self.aid, t_us=self._session_us(ap_us),
-                              state=step.state.value, events=self.agent.coord.counters.events)
+        if self.report is not None and self.report.due():
+            self.report.now(aircraft=self.aid, t_us=self._session_us(ap_us),
+                            state=step.state.value, events=self.agent.coord.counters.events)
 
     def _say_state(self, detail: str = "") -> None:
         """One line on stderr when the engagement state has changed since the last one said:
@@ -621,16 +624,28 @@ class CompanionProcess:
     def run(self, signals: StopSignals) -> None:
         parent = ParentWatch(self.opts.exit_with_parent)
         ap, nl = self.autopilot, self.neighbours
-        watch = [ap, nl, signals]  # lockstep too: a neighbour may ask for messages again
+        # one poll set for the whole run, the coordination socket in it in lockstep too (a
+        # neighbour may ask for messages again); the autopilot's descriptor is registered
+        # anew when it changes (a TCP or serial endpoint reopened, or idle while closed)
+        poller = select.poll()
+        nl_fd = nl.fileno()
+        poller.register(nl_fd, select.POLLIN)
+        poller.register(signals.fileno(), select.POLLIN)
+        ap_fd = ap.fileno()
+        poller.register(ap_fd, select.POLLIN)
         while not signals.stopped:
             now = time.monotonic()
             self._housekeeping(now)
             if now >= self._next_status:
                 self._next_status = now + self.opts.status_every_s
                 self.write_status(final=False)
-            wait_s = 0.25 if self._held_retry is None else min(
-                0.25, max(0.0, self._held_retry.due_s - now))
-            ready, _, _ = select.select(watch, [], [], wait_s)
+            wait_ms = 250.0 if self._held_retry is None else min(
+                250.0, max(0.0, 1000.0 * (self._held_retry.due_s - now)))
+            if ap.stream and ap.fileno() != ap_fd:
+                poller.unregister(ap_fd)
+                ap_fd = ap.fileno()
+                poller.register(ap_fd, select.POLLIN)
+            ready = [fd for fd, _ in poller.poll(wait_ms)]
             if signals.stopped:
                 break
             if parent.orphaned():
@@ -648,9 +663,9 @@ class CompanionProcess:
                           if self.mismatch else
                           "start it without --lockstep (or cpf vehicle with --lockstep)")
                 break
-            if nl in ready:
+            if nl_fd in ready:
                 nl.poll(self._session_us(self.t_us))
-            if ap in ready:
+            if ap_fd in ready:
                 now = time.monotonic()
                 for msgs in ap.receive(self._session_us(self.t_us)):
                     self._on_autopilot(msgs, now)

@@ -48,9 +48,10 @@ import hmac
 import math
 import operator
 from collections import Counter
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, fields
 
+from cpf_guidance.core.frozen import builder
 from cpf_guidance.core.rejects import RejectReason
 from cpf_guidance.core.types import (
     CoordMessage,
@@ -64,6 +65,7 @@ from cpf_guidance.core.types import (
 )
 from cpf_guidance.wire import cpfmav
 from cpf_guidance.wire import fastframe as _fast
+from cpf_guidance.wire.fastframe import frame_unsigned as _frame_unsigned
 from cpf_guidance.wire.telemetry import (
     Attitude,
     GlobalPositionInt,
@@ -184,6 +186,9 @@ class DecodeResult:
     rejects: tuple[RejectReason, ...]
 
 
+_decode_result = builder(DecodeResult)  # one per datagram: without the frozen __init__'s cost
+
+
 @dataclass(frozen=True, slots=True)
 class CoordDecodeResult:
     """Coordination messages of one datagram, the datagram's other messages, and rejects."""
@@ -244,6 +249,7 @@ class LinkCodec:
         self._streams: dict[tuple[int, int, int], int] = {}
         self._stream_buf = b""  # decode_stream: the start of a frame still arriving
         self._stream_bad = False  # decode_stream: the buffer starts inside a rejected region
+        self._fast_tx = signing is None and _fast.AVAILABLE  # encode through fastframe
         if signing is not None:
             self._tx.signing.secret_key = signing.secret_key
             self._tx.signing.link_id = signing.link_id
@@ -270,14 +276,19 @@ class LinkCodec:
 
     # -- encoding --------------------------------------------------------------------------
     def encode(self, msg: MAVLinkMessage) -> bytes:
-        """Bytes of one frame carrying ``msg`` (signed if configured); advances the sequence."""
-        if self.signing is None and _fast.AVAILABLE:
-            buf = _fast.pack_unsigned(msg, self._tx.seq, self.system_id, self.component_id)
+        """Bytes of one frame carrying ``msg`` (signed if configured); advances the sequence.
+        Unsigned, ``msg`` is left as it was (:func:`~cpf_guidance.wire.fastframe.frame_unsigned`);
+        signed, pymavlink's ``pack`` sets its header and buffer."""
+        tx = self._tx
+        seq = tx.seq
+        if self._fast_tx:
+            buf = _frame_unsigned(msg, seq, self.system_id, self.component_id)
         else:
-            buf = msg.pack(self._tx)
-        self._tx.seq = (self._tx.seq + 1) & 0xFF
-        self.counters.frames_out += 1
-        self.counters.bytes_out += len(buf)
+            buf = msg.pack(tx)
+        tx.seq = (seq + 1) & 0xFF
+        c = self.counters
+        c.frames_out += 1
+        c.bytes_out += len(buf)
         return buf
 
     def encode_coord(self, message: CoordMessage, dest: int = 0, dest_component: int = 0) -> bytes:
@@ -327,7 +338,7 @@ class LinkCodec:
         c.frames_in += len(messages)
         for r in rejects:
             c.rejects[r] += 1
-        return DecodeResult(tuple(messages), tuple(rejects))
+        return _decode_result(tuple(messages), tuple(rejects))
 
     def _split(self, data: bytes, stream: bool, bad: bool
                ) -> tuple[list[MAVLinkMessage], list[RejectReason], int, bool]:
@@ -585,8 +596,10 @@ _ID_TO_PART: dict[int, type] = {cls.id: part for part, cls in _PART_TO_CLASS.ite
 _TO_MAVLINK: dict[type, tuple[type, operator.attrgetter]] = {
     t: (cls, operator.attrgetter(*_PART_FIELDS[t])) for t, cls in _PART_TO_CLASS.items()
 }
-_FROM_MAVLINK: dict[int, tuple[type, operator.attrgetter]] = {
-    cls.id: (t, operator.attrgetter(*_PART_FIELDS[t])) for t, cls in _PART_TO_CLASS.items()
+# (the field set's builder: its constructor without the frozen __init__'s per-field cost)
+_FROM_MAVLINK: dict[int, tuple[Callable[..., TelemetryPart], operator.attrgetter]] = {
+    cls.id: (builder(t), operator.attrgetter(*_PART_FIELDS[t]))
+    for t, cls in _PART_TO_CLASS.items()
 }
 
 

@@ -4,14 +4,18 @@ pymavlink's generated ``MAVLink_message._pack`` and ``MAVLink.decode`` rebuild t
 things for every frame (a header object, bytearray copies, a CRC object, the field order
 of the message type); in a lockstep SITL that is a good part of a frame's cost. Here:
 
-- :func:`pack_unsigned` packs the payload with the argument list of the message class's own
+- :func:`frame_unsigned` packs the payload with the argument list of the message class's own
   generated ``pack`` (so field order, arrays, extensions and char fields are pymavlink's),
   compiled once per type into one function, and builds the header, the trailing-zero
-  truncation and the CRC-16/MCRF4XX (with CRC_EXTRA) itself;
+  truncation and the CRC-16/MCRF4XX (with CRC_EXTRA) itself, in one ``bytes``: the frame
+  only, the message left as it was; :func:`pack_unsigned` is that plus the message's
+  ``_header``, ``_payload``, ``_msgbuf`` and ``_crc`` set as ``msg.pack(mav)`` sets them;
 - :func:`unpack_unsigned` checks the CRC, unpacks the payload with the class's precompiled
   ``struct`` and a per-type plan of the field order (one ``itemgetter`` where no field is
   an array) and of its char fields, and builds the message object the way
-  ``MAVLink.decode`` does (``_msgbuf``, ``_payload``, ``_crc``, ``_header``).
+  ``MAVLink.decode`` does (``_msgbuf``, ``_payload``, ``_crc``, ``_header``). (Its generated
+  constructor is the quickest way to build it: an object whose attributes are set in its
+  class's usual order keeps CPython's compact layout, one given a ``__dict__`` does not.)
 
 Both produce exactly what pymavlink produces (a test compares them message type by message
 type, field by field and byte by byte). Signed frames, MAVLink 1 frames and a pymavlink
@@ -28,7 +32,7 @@ import textwrap
 
 from cpf_guidance.wire import cpfmav
 
-__all__ = ["AVAILABLE", "FrameError", "pack_unsigned", "unpack_unsigned"]
+__all__ = ["AVAILABLE", "FrameError", "frame_unsigned", "pack_unsigned", "unpack_unsigned"]
 
 _crc16 = cpfmav.mcrf4xx
 AVAILABLE = _crc16 is not None and float(cpfmav.WIRE_PROTOCOL_VERSION) == 2.0
@@ -91,27 +95,38 @@ def _payload_function(cls):
 _PACK_PLANS: dict[type, _PackPlan] = {}
 
 
-def pack_unsigned(msg: cpfmav.MAVLink_message, seq: int, src_system: int,
-                  src_component: int) -> bytes:
-    """The unsigned MAVLink 2 frame of ``msg``, as ``msg.pack(mav)`` with those header values
-    would give; the message's ``_header``, ``_payload``, ``_msgbuf`` and ``_crc`` are set as
-    pymavlink sets them."""
-    cls = type(msg)
+def _pack_plan(cls) -> _PackPlan:
     plan = _PACK_PLANS.get(cls)
     if plan is None:
         plan = _PACK_PLANS[cls] = _PackPlan(cls)
+    return plan
+
+
+def frame_unsigned(msg: cpfmav.MAVLink_message, seq: int, src_system: int,
+                   src_component: int) -> bytes:
+    """The unsigned MAVLink 2 frame of ``msg``, as ``msg.pack(mav)`` with those header values
+    would give; ``msg`` itself is left untouched."""
+    plan = _PACK_PLANS.get(type(msg)) or _pack_plan(type(msg))
     payload = plan.payload(msg)
     body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 truncation, at least 1 byte
     mid = plan.mid
-    n = len(body)
-    frame = _HEADER.pack(253, n, 0, 0, seq, src_system, src_component, mid & 0xFFFF,
-                         mid >> 16) + body
-    crc = _crc16(frame[1:] + plan.crc_extra, 0xFFFF)  # one pass: header, payload, CRC_EXTRA
-    frame += _CRC.pack(crc)
-    msg._header = _Header(mid, 0, 0, n, seq, src_system, src_component)
-    msg._payload = body
+    head = _HEADER.pack(253, len(body), 0, 0, seq, src_system, src_component, mid & 0xFFFF,
+                        mid >> 16)
+    # one pass over header (less the marker), payload and CRC_EXTRA
+    crc = _crc16(plan.crc_extra, _crc16(body, _crc16(head[1:], 0xFFFF)))
+    return b"".join((head, body, _CRC.pack(crc)))
+
+
+def pack_unsigned(msg: cpfmav.MAVLink_message, seq: int, src_system: int,
+                  src_component: int) -> bytes:
+    """:func:`frame_unsigned`, with the message's ``_header``, ``_payload``, ``_msgbuf`` and
+    ``_crc`` set as pymavlink's ``msg.pack(mav)`` sets them."""
+    frame = frame_unsigned(msg, seq, src_system, src_component)
+    n = frame[1]
+    msg._header = _Header(_pack_plan(type(msg)).mid, 0, 0, n, seq, src_system, src_component)
+    msg._payload = frame[10:10 + n]
     msg._msgbuf = bytearray(frame)
-    msg._crc = crc
+    msg._crc = frame[-2] | (frame[-1] << 8)
     return frame
 
 

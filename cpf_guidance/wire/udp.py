@@ -28,6 +28,7 @@ from __future__ import annotations
 import enum
 import errno
 import os
+import select
 import socket
 import struct
 import time
@@ -131,6 +132,11 @@ class DatagramSocket:
         self._sock = sock
         self.default_peer = default_peer
         self.send_errors = 0
+        # readiness asked of the kernel before each read: an empty socket answers a poll far
+        # more cheaply than a recvfrom raising BlockingIOError, the end of every read loop
+        poller = select.poll()
+        poller.register(sock.fileno(), select.POLLIN)
+        self._waiting = poller.poll
 
     @classmethod
     def bind(cls, address: Address = ("127.0.0.1", 0), rcvbuf: int | None = None) -> DatagramSocket:
@@ -194,7 +200,7 @@ class DatagramSocket:
 
     def recv(self, bufsize: int = 65535) -> tuple[bytes, Address] | None:
         """One waiting datagram and its sender, or None."""
-        while True:
+        while self._waiting(0):  # a datagram, an error to read (ICMP), or a closed socket
             try:
                 data, addr = self._sock.recvfrom(bufsize)
                 return data, addr[:2]
@@ -202,6 +208,7 @@ class DatagramSocket:
                 return None
             except ConnectionRefusedError:
                 continue  # ICMP port unreachable from an earlier send: skip it
+        return None
 
     def recv_all(self, bufsize: int = 65535) -> list[tuple[bytes, Address]]:
         """Every datagram waiting now, in arrival order."""
@@ -319,7 +326,8 @@ class TlogWriter:
             self._f.flush()
 
     def write_message(self, t_us: int, msg) -> None:
-        """Append a decoded or encoded pymavlink message (its raw frame, signature included)."""
+        """Append a decoded pymavlink message, or one packed by pymavlink's ``msg.pack`` (its
+        raw frame, signature included; :meth:`LinkCodec.encode` returns the frame instead)."""
         self.write(t_us, bytes(msg.get_msgbuf()))
 
     def flush(self) -> None:

@@ -53,8 +53,12 @@ def test_every_message_type_packs_and_unpacks_as_pymavlink(mid):
     rx = cpfmav.MAVLink(None)
     for seq in (0, 200):
         for msg, _ in _instances(cls, rng):
+            fresh = _state(msg)
+            plain = fastframe.frame_unsigned(msg, seq, 7, 191)
+            assert _state(msg) == fresh  # the frame only: the message is left as it was
             mav.seq = seq
             ref = msg.pack(mav)
+            assert plain == ref
             ref_state = _state(msg)
             fast = fastframe.pack_unsigned(msg, seq, 7, 191)
             assert fast == ref

@@ -121,7 +121,9 @@ def _write_tlog(path: Path) -> list[int]:
 
 
 def _encoded(codec, msg):
-    codec.encode(msg)  # packs msg; its _msgbuf is now the frame
+    # pymavlink's own pack leaves the frame in msg's _msgbuf (LinkCodec.encode, unsigned,
+    # leaves the message as it was)
+    msg.pack(cpfmav.MAVLink(None, srcSystem=codec.system_id, srcComponent=codec.component_id))
     return msg
 
 
