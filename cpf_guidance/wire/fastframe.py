@@ -132,9 +132,10 @@ def pack_unsigned(msg: cpfmav.MAVLink_message, seq: int, src_system: int,
 
 class _Plan:
     """How to unpack one message type: its struct, the field order of its constructor (one
-    C call where no field is an array), which fields are chars."""
+    C call where no field is an array), which fields are chars, and ``build``: the message
+    from its frame attributes and field values (:func:`_builder`)."""
 
-    __slots__ = ("arrays", "chars", "cls", "crc_extra", "orders", "size", "unpacker")
+    __slots__ = ("arrays", "build", "chars", "cls", "crc_extra", "orders", "size", "unpacker")
 
     def __init__(self, cls) -> None:
         self.cls = cls
@@ -151,6 +152,66 @@ class _Plan:
         if self.orders is None and self.arrays is None:
             self.arrays = tuple((o, 1) for o in cls.orders)
         self.chars = tuple(i for i, t in enumerate(cls.fieldtypes) if t == "char")
+        self.build = _builder(cls)
+
+
+#: what the generated constructor and ``decode`` leave on a message besides its fields, in
+#: the order they first set it: the frame's four, then the type's constants
+_FRAME_ATTRS = ("_header", "_payload", "_msgbuf", "_crc")
+_CONST_ATTRS = ("_fieldnames", "_type", "_signed", "_link_id", "_instances", "_instance_field",
+                "_instance_offset")
+
+
+def _compiled(name: str, params: list[str], sets: list[str], env: dict):
+    src = f"def {name}({', '.join(params)}):\n    m = _new(_cls)\n" + "".join(
+        f"    m.{attr} = {value}\n" for attr, value in sets) + "    return m\n"
+    exec(src, env)  # noqa: S102 - source made of pymavlink's own attribute names
+    return env[name]
+
+
+def _builder(cls):
+    """``(header, payload, msgbuf, crc, *fields) -> message`` for ``cls``: its attributes set
+    one by one in the very order its generated constructor and ``decode`` set them (so the
+    object is laid out as theirs, compact), without the three constructors' calls; None
+    where a message built by the constructor has other attributes or other values (a
+    constructor that derives a field, e.g. PARAM_VALUE's text): that type is constructed."""
+    names = list(cls.fieldnames)
+    try:
+        sample = vars(cls(*range(len(names))))
+    except Exception:  # noqa: BLE001 - a constructor of another shape: it is called
+        return None
+    consts = (cls.fieldnames, cls.msgname, False, None, None, cls.instance_field,
+              cls.instance_offset)
+    if (list(sample) != [*_FRAME_ATTRS, *_CONST_ATTRS, *names]
+            or [sample[k] for k in names] != list(range(len(names)))
+            or any(sample[k] != v or type(sample[k]) is not type(v)
+                   for k, v in zip(_CONST_ATTRS, consts, strict=True))
+            or sample["_fieldnames"] is not cls.fieldnames):
+        return None
+    env = {"_new": object.__new__, "_cls": cls,
+           **{f"_c{i}": v for i, v in enumerate(consts)}}
+    fields = [f"f{i}" for i in range(len(names))]
+    sets = [*zip(_FRAME_ATTRS, ("h", "payload", "msgbuf", "crc")),
+            *((k, f"_c{i}") for i, k in enumerate(_CONST_ATTRS)), *zip(names, fields)]
+    try:
+        return _compiled("build", ["h", "payload", "msgbuf", "crc", *fields], sets, env)
+    except SyntaxError:  # a field name Python cannot take as an attribute: constructed
+        return None
+
+
+def _header_builder():
+    """``(mlen, seq, srcSystem, srcComponent, msgId, incompat_flags, compat_flags) ->
+    MAVLink_header``, its attributes in its constructor's order (checked)."""
+    order = list(vars(_Header(0)))
+    params = ["mlen", "seq", "srcSystem", "srcComponent", "msgId", "incompat_flags",
+              "compat_flags"]
+    if sorted(order) != sorted(params):
+        return lambda *a: _Header(a[4], a[5], a[6], a[0], a[1], a[2], a[3])
+    return _compiled("header", params, [(k, k) for k in order], {"_new": object.__new__,
+                                                                   "_cls": _Header})
+
+
+_new_header = _header_builder()
 
 
 _PLANS: dict[int, _Plan] = {}
@@ -186,15 +247,13 @@ def unpack_unsigned(frame: bytes, msgid: int) -> cpfmav.MAVLink_message:
             tlist.append(f if n == 1 or isinstance(f, bytes) else list(t[tip:tip + n]))
     for i in plan.chars:
         tlist[i] = tlist[i].rstrip(b"\x00")
+    msgbuf = bytearray(frame)
+    h = _new_header(frame[1], frame[4], frame[5], frame[6], msgid, frame[2], frame[3])
+    if plan.build is not None:
+        return plan.build(h, msgbuf[6:-2], msgbuf, crc, *tlist)  # sic: pymavlink's offset
     try:
         m = plan.cls(*tlist)
     except Exception:  # noqa: BLE001 - as pymavlink: refuse, never raise further
         raise FrameError(False) from None
-    m._msgbuf = msgbuf = bytearray(frame)
-    m._payload = msgbuf[6:-2]  # sic: pymavlink's offset for MAVLink 2 too
-    m._crc = crc
-    # the header the constructor made (fresh, msgId already set) filled in as decode's own
-    h = m._header
-    h.incompat_flags, h.compat_flags, h.mlen = frame[2], frame[3], frame[1]
-    h.seq, h.srcSystem, h.srcComponent = frame[4], frame[5], frame[6]
+    m._header, m._payload, m._msgbuf, m._crc = h, msgbuf[6:-2], msgbuf, crc
     return m
