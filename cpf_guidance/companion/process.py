@@ -131,6 +131,7 @@ __all__ = [
 
 _GPI = cpfmav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
 _STATUSTEXT = cpfmav.MAVLINK_MSG_ID_STATUSTEXT
+_Sent = cpfmav.mavlink_map[LOCKSTEP_SENT_ID]  # a decoded message's class is its id's
 log = logging.getLogger(__name__)
 
 
@@ -257,7 +258,8 @@ class AutopilotLink:
                 tlog.write_frames(t_us, [m.get_msgbuf() for m in msgs])
             mine = []
             for m in msgs:
-                if m.get_srcSystem() == sysid and m.get_srcComponent() == compid \
+                h = m.get_header()
+                if h.srcSystem == sysid and h.srcComponent == compid \
                         and getattr(m, "target_system", 0) in (0, me):
                     mine.append(m)
                 else:
@@ -595,7 +597,7 @@ class CompanionProcess:
             return
         nl = self.neighbours
         for m in msgs:
-            if m.get_msgId() == LOCKSTEP_SENT_ID and m.receiver == self.aid:
+            if type(m) is _Sent and m.receiver == self.aid:
                 nl.expect(int(m.sender), int(m.count))
         if nl.missing():
             self._held, self._held_retry = (ft, msgs, now), RESEND.start(now)

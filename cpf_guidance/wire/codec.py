@@ -593,8 +593,10 @@ _PART_FIELDS: dict[type, tuple[str, ...]] = {
 }
 _ID_TO_PART: dict[int, type] = {cls.id: part for part, cls in _PART_TO_CLASS.items()}
 # field getters (operator.attrgetter: one C call for all fields, in MAVLink's order)
-_TO_MAVLINK: dict[type, tuple[type, operator.attrgetter]] = {
-    t: (cls, operator.attrgetter(*_PART_FIELDS[t])) for t, cls in _PART_TO_CLASS.items()
+# (and the message's builder: its constructor without the constructors' calls)
+_TO_MAVLINK: dict[type, tuple[Callable[..., MAVLinkMessage], operator.attrgetter]] = {
+    t: (_fast.message_builder(cls), operator.attrgetter(*_PART_FIELDS[t]))
+    for t, cls in _PART_TO_CLASS.items()
 }
 # (the field set's builder: its constructor without the frozen __init__'s per-field cost)
 _FROM_MAVLINK: dict[int, tuple[Callable[..., TelemetryPart], operator.attrgetter]] = {
@@ -629,12 +631,16 @@ def telemetry_from_mavlink(msg: MAVLinkMessage) -> TelemetryPart | None:
 ROLL_ONLY_TYPE_MASK = 0b11000110
 
 
+_new_set_attitude_target = _fast.message_builder(cpfmav.MAVLink_set_attitude_target_message)
+_new_command_int = _fast.message_builder(cpfmav.MAVLink_command_int_message)
+
+
 def set_attitude_target_roll(
     roll_rad: float, time_boot_ms: int, target_system: int, target_component: int = 1
 ) -> MAVLinkMessage:
     """SET_ATTITUDE_TARGET commanding a bank angle only (type_mask 198, q = roll about x)."""
     half = 0.5 * roll_rad
-    return cpfmav.MAVLink_set_attitude_target_message(
+    return _new_set_attitude_target(
         time_boot_ms % (2**32),
         target_system,
         target_component,
@@ -660,7 +666,7 @@ def _command_int(
     y: int = 0,
     z: float = 0.0,
 ) -> MAVLinkMessage:
-    return cpfmav.MAVLink_command_int_message(
+    return _new_command_int(
         target_system, target_component, frame, command, 0, 0, p1, p2, p3, p4, x, y, z
     )
 

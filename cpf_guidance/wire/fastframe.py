@@ -32,7 +32,8 @@ import textwrap
 
 from cpf_guidance.wire import cpfmav
 
-__all__ = ["AVAILABLE", "FrameError", "frame_unsigned", "pack_unsigned", "unpack_unsigned"]
+__all__ = ["AVAILABLE", "FrameError", "frame_unsigned", "message_builder", "pack_unsigned",
+           "unpack_unsigned"]
 
 _crc16 = cpfmav.mcrf4xx
 AVAILABLE = _crc16 is not None and float(cpfmav.WIRE_PROTOCOL_VERSION) == 2.0
@@ -162,41 +163,80 @@ _CONST_ATTRS = ("_fieldnames", "_type", "_signed", "_link_id", "_instances", "_i
                 "_instance_offset")
 
 
-def _compiled(name: str, params: list[str], sets: list[str], env: dict):
+def _compiled(name: str, params: list[str], sets: list[tuple[str, str]], env: dict):
     src = f"def {name}({', '.join(params)}):\n    m = _new(_cls)\n" + "".join(
         f"    m.{attr} = {value}\n" for attr, value in sets) + "    return m\n"
     exec(src, env)  # noqa: S102 - source made of pymavlink's own attribute names
     return env[name]
 
 
-def _builder(cls):
-    """``(header, payload, msgbuf, crc, *fields) -> message`` for ``cls``: its attributes set
-    one by one in the very order its generated constructor and ``decode`` set them (so the
-    object is laid out as theirs, compact), without the three constructors' calls; None
-    where a message built by the constructor has other attributes or other values (a
-    constructor that derives a field, e.g. PARAM_VALUE's text): that type is constructed."""
+def _usual_layout(cls) -> bool:
+    """Whether a message ``cls``'s generated constructor builds holds its fields as given and
+    the usual attributes besides, set in the usual order (:data:`_FRAME_ATTRS`, then
+    :data:`_CONST_ATTRS` with the type's constants, then the fields): not so where the
+    constructor derives a field (PARAM_VALUE's text, ...)."""
     names = list(cls.fieldnames)
     try:
-        sample = vars(cls(*range(len(names))))
-    except Exception:  # noqa: BLE001 - a constructor of another shape: it is called
-        return None
-    consts = (cls.fieldnames, cls.msgname, False, None, None, cls.instance_field,
-              cls.instance_offset)
-    if (list(sample) != [*_FRAME_ATTRS, *_CONST_ATTRS, *names]
-            or [sample[k] for k in names] != list(range(len(names)))
-            or any(sample[k] != v or type(sample[k]) is not type(v)
-                   for k, v in zip(_CONST_ATTRS, consts, strict=True))
-            or sample["_fieldnames"] is not cls.fieldnames):
-        return None
-    env = {"_new": object.__new__, "_cls": cls,
-           **{f"_c{i}": v for i, v in enumerate(consts)}}
+        built = cls(*range(len(names)))
+    except Exception:  # noqa: BLE001 - a constructor of another shape
+        return False
+    attrs = vars(built)
+    consts = _consts(cls)
+    return (list(attrs) == [*_FRAME_ATTRS, *_CONST_ATTRS, *names]
+            and [attrs[k] for k in names] == list(range(len(names)))
+            and all(attrs[k] == v and type(attrs[k]) is type(v)
+                    for k, v in zip(_CONST_ATTRS, consts, strict=True))
+            and attrs["_fieldnames"] is cls.fieldnames
+            and vars(built._header) == vars(_Header(cls.id))
+            and (attrs["_payload"], attrs["_msgbuf"], attrs["_crc"]) == (None, bytearray(), None))
+
+
+def _consts(cls) -> tuple:
+    return (cls.fieldnames, cls.msgname, False, None, None, cls.instance_field,
+            cls.instance_offset)
+
+
+def _compiled_builder(cls, frame_params: tuple[str, ...], frame_values: tuple[str, ...]):
+    """The function ``(*frame_params, *fields) -> message`` that sets ``cls``'s attributes
+    one by one in the constructor's order (so the object is laid out as the constructor's,
+    compactly), the frame's four from ``frame_values`` (expressions); None if Python cannot
+    take a field name as an attribute."""
+    names = list(cls.fieldnames)
     fields = [f"f{i}" for i in range(len(names))]
-    sets = [*zip(_FRAME_ATTRS, ("h", "payload", "msgbuf", "crc")),
+    env = {"_new": object.__new__, "_cls": cls, "_new_header": _new_header, "_mid": cls.id,
+           **{f"_c{i}": v for i, v in enumerate(_consts(cls))}}
+    sets = [*zip(_FRAME_ATTRS, frame_values),
             *((k, f"_c{i}") for i, k in enumerate(_CONST_ATTRS)), *zip(names, fields)]
     try:
-        return _compiled("build", ["h", "payload", "msgbuf", "crc", *fields], sets, env)
-    except SyntaxError:  # a field name Python cannot take as an attribute: constructed
+        return _compiled("build", [*frame_params, *fields], sets, env)
+    except SyntaxError:
         return None
+
+
+def _builder(cls):
+    """``(header, payload, msgbuf, crc, *fields) -> message``: a decoded ``cls`` without
+    the three constructors' calls (its generated one, the base message's, the header's);
+    None where the constructor does more than store (:func:`_usual_layout`): then that type
+    is constructed."""
+    if not _usual_layout(cls):
+        return None
+    frame = ("h", "payload", "msgbuf", "crc")
+    return _compiled_builder(cls, frame, frame)
+
+
+_MESSAGE_BUILDERS: dict[type, object] = {}
+
+
+def message_builder(cls):
+    """``(*fields) -> message``, equal to ``cls(*fields)`` (same attributes, values, order and
+    header), for messages built on hot paths; ``cls`` itself where the constructor does
+    more than store (:func:`_usual_layout`)."""
+    fn = _MESSAGE_BUILDERS.get(cls)
+    if fn is None:
+        fn = _compiled_builder(cls, (), ("_new_header(0, 0, 0, 0, _mid, 0, 0)", "None",
+                                         "bytearray()", "None")) if _usual_layout(cls) else None
+        fn = _MESSAGE_BUILDERS[cls] = fn if fn is not None else cls
+    return fn
 
 
 def _header_builder():

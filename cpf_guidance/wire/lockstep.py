@@ -123,6 +123,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from cpf_guidance.wire import cpfmav
+from cpf_guidance.wire.fastframe import message_builder
 
 __all__ = ["COORD_GIVE_UP_S", "COORD_RESEND_ID", "COORD_SEQ_ID", "LOCKSTEP_ACK_ID",
            "LOCKSTEP_SENT_ID", "LOCKSTEP_TICK_ID", "MISMATCH_PREFIX", "RCVBUF_BYTES", "RESEND",
@@ -139,7 +140,8 @@ LOCKSTEP_TICK_ID = cpfmav.MAVLINK_MSG_ID_CPF_LOCKSTEP_TICK
 LOCKSTEP_SENT_ID = cpfmav.MAVLINK_MSG_ID_CPF_LOCKSTEP_SENT
 COORD_SEQ_ID = cpfmav.MAVLINK_MSG_ID_CPF_COORD_SEQ
 COORD_RESEND_ID = cpfmav.MAVLINK_MSG_ID_CPF_COORD_RESEND
-_GPI_ID = cpfmav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+_Gpi = cpfmav.mavlink_map[cpfmav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT]
+_Tick = cpfmav.mavlink_map[LOCKSTEP_TICK_ID]
 
 #: SO_RCVBUF asked for by every socket of a session (bursts of hostile or genuine traffic);
 #: Linux grants at most net.core.rmem_max (and reports twice what it grants).
@@ -182,10 +184,17 @@ RESEND = Backoff()
 COORD_GIVE_UP_S = 5.0
 
 
+# the messages of every frame, built without their constructors' calls
+_new_ack = message_builder(cpfmav.MAVLink_cpf_lockstep_ack_message)
+_new_tick = message_builder(cpfmav.MAVLink_cpf_lockstep_tick_message)
+_new_sent = message_builder(cpfmav.MAVLink_cpf_lockstep_sent_message)
+_new_coord_seq = message_builder(cpfmav.MAVLink_cpf_coord_seq_message)
+
+
 def lockstep_ack(t_us: int, target_system: int, target_component: int = 1, *,
                  coord_sent: int = 0, start: bool = False) -> cpfmav.MAVLink_message:
     """``CPF_LOCKSTEP_ACK``: done with the frame at ``t_us`` (or, with ``start``, started)."""
-    return cpfmav.MAVLink_cpf_lockstep_ack_message(
+    return _new_ack(
         0 if start else t_us, coord_sent & 0xFFFFFFFF, target_system, target_component,
         START if start else 0)
 
@@ -197,7 +206,7 @@ def is_lockstep_ack(msg: cpfmav.MAVLink_message) -> bool:
 def lockstep_tick(t_us: int, target_system: int, target_component: int = 191
                   ) -> cpfmav.MAVLink_message:
     """``CPF_LOCKSTEP_TICK``: frame ``t_us`` has begun (to a companion whose link is cut)."""
-    return cpfmav.MAVLink_cpf_lockstep_tick_message(t_us, target_system, target_component)
+    return _new_tick(t_us, target_system, target_component)
 
 
 def is_lockstep_tick(msg: cpfmav.MAVLink_message) -> bool:
@@ -208,14 +217,13 @@ def lockstep_sent(sender: int, receiver: int, count: int, target_system: int,
                   target_component: int = 0) -> cpfmav.MAVLink_message:
     """``CPF_LOCKSTEP_SENT``: ``sender`` has sent ``receiver`` ``count`` coordination
     messages so far."""
-    return cpfmav.MAVLink_cpf_lockstep_sent_message(count & 0xFFFFFFFF, sender, receiver,
-                                                   target_system, target_component)
+    return _new_sent(count & 0xFFFFFFFF, sender, receiver, target_system, target_component)
 
 
 def coord_seq(seq: int, receiver: int) -> cpfmav.MAVLink_message:
     """``CPF_COORD_SEQ``: the coordination message that follows is number ``seq`` of the
     link to ``receiver``."""
-    return cpfmav.MAVLink_cpf_coord_seq_message(seq & 0xFFFFFFFF, receiver, 0)
+    return _new_coord_seq(seq & 0xFFFFFFFF, receiver, 0)
 
 
 def coord_resend(first_seq: int, last_seq: int, sender: int) -> cpfmav.MAVLink_message:
@@ -228,10 +236,10 @@ def frame_time_us(msgs) -> int | None:
     """The stand-in's time of the frame a datagram from it belongs to: its
     GLOBAL_POSITION_INT's time_boot_ms · 1000, or its tick's time_usec; None for neither."""
     for m in msgs:
-        mid = m.get_msgId()
-        if mid == _GPI_ID:
+        cls = type(m)  # a message's class is its id's (cpfmav.mavlink_map)
+        if cls is _Gpi:
             return int(m.time_boot_ms) * 1000
-        if mid == LOCKSTEP_TICK_ID:
+        if cls is _Tick:
             return int(m.time_usec)
     return None
 

@@ -68,6 +68,30 @@ def test_every_message_type_packs_and_unpacks_as_pymavlink(mid):
             assert type(a) is type(b) and _state(a) == _state(b)
 
 
+@pytest.mark.parametrize("mid", sorted(cpfmav.mavlink_map))
+def test_every_message_type_builds_as_its_constructor(mid):
+    """message_builder(cls)(*fields) is cls(*fields): the same attributes, in the same
+    order, with the same values and header, for every type (its constructor itself where
+    that derives a field)."""
+    cls = cpfmav.mavlink_map[mid]
+    build = fastframe.message_builder(cls)
+    for msg, fields in _instances(cls, random.Random(mid)):
+        built = build(*fields.values())
+        assert type(built) is cls
+        assert list(vars(built)) == list(vars(msg)) and _state(built) == _state(msg)
+
+
+def test_hot_messages_have_compiled_builders():
+    """The messages of every frame are built and decoded without their constructors."""
+    hot = [cpfmav.MAVLink_global_position_int_message, cpfmav.MAVLink_attitude_message,
+           cpfmav.MAVLink_vfr_hud_message, cpfmav.MAVLink_local_position_ned_message,
+           cpfmav.MAVLink_wind_message, cpfmav.MAVLink_set_attitude_target_message,
+           cpfmav.MAVLink_command_int_message, cpfmav.MAVLink_cpf_lockstep_ack_message,
+           cpfmav.MAVLink_cpf_lockstep_sent_message, cpfmav.MAVLink_heartbeat_message]
+    assert [c.msgname for c in hot if fastframe.message_builder(c) is c] == []
+    assert [c.msgname for c in hot if fastframe._Plan(c).build is None] == []
+
+
 def test_bad_crc_and_short_payloads_are_refused_like_pymavlink():
     codec = LinkCodec(1, 1)
     frame = bytearray(codec.encode(cpfmav.MAVLink_attitude_message(1, 0.1, 0.2, 0.3, 0, 0, 0)))
