@@ -158,8 +158,7 @@ class NeighbourLink:
             head = self.codec.encode(coord_seq(seq, ob.dest))
             data = self.codec.encode_outbound(ob)
             if self.tlog is not None:
-                self.tlog.write(t_us, head)
-                self.tlog.write(t_us, data)
+                self.tlog.write_frames(t_us, (head, data))
             if self._send(head + data, addr, Datagram.COORD):
                 n += 1
         self.sent += n

@@ -23,7 +23,7 @@ on a companion computer (README, "Drop-in companion"). It holds three things:
   with the mission's key when it names one (``security.key_file``), with the mission's
   coordination faults injected on receipt (``network``) and its ``silence`` faults on send.
 
-The loop blocks in ``select`` on the two sockets and a signal pipe. For every datagram from
+The loop blocks in ``poll`` on the two sockets and a signal pipe. For every datagram from
 the autopilot it feeds each message to the core and, when a guidance step is due, drains the
 coordination inbox, steps, then sends the coordination datagrams, then one datagram of
 commands (plus a 1 Hz HEARTBEAT, and in lockstep the CPF_LOCKSTEP_ACK last; see
