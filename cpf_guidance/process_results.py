@@ -391,8 +391,10 @@ class CompanionResult(_Json):
     """What ``cpf companion`` writes (``companion_<id>.json``): while it runs a status
     (``final`` false, rewritten as ``status_seq`` grows), at its end its result.
 
-    ``t_autopilot_us`` is the last autopilot time it saw; ``stopped_by`` why it stopped;
-    ``state`` its engagement state's value; ``totals`` and ``events`` its agent's, in
+    ``t_autopilot_us`` is the last autopilot time it saw; ``loop_cpu_s`` the process's CPU
+    time (user + system) in its loop so far (benchmarks: per frame, divided by
+    ``companion.steps + companion.ticks``); ``stopped_by`` why it stopped; ``state`` its
+    engagement state's value; ``totals`` and ``events`` its agent's, in
     session time; ``extra`` the per-aircraft summary entries its core reports (the same on
     both roads: ``autopilot_lost_s``, ``autopilot_back_s`` in session seconds, ...)."""
 
@@ -400,6 +402,7 @@ class CompanionResult(_Json):
     t_autopilot_us: int
     final: bool
     status_seq: int
+    loop_cpu_s: float
     stopped_by: CompanionStop = field(metadata={"codec": (str, CompanionStop.parse)})
     state: str
     totals: AircraftTotals

@@ -65,7 +65,7 @@ def _vehicle() -> VehicleResult:
 
 def _companion(**kw) -> CompanionResult:
     base = dict(
-        aircraft=2, t_autopilot_us=7_300_000, final=True, status_seq=4,
+        aircraft=2, t_autopilot_us=7_300_000, final=True, status_seq=4, loop_cpu_s=0.75,
         stopped_by=CompanionStop(StopCause.SIGNAL, 15), state="engaged",
         totals=AircraftTotals(events=3, refreshes=1, messages_sent=9, messages_received=8,
                               messages_rejected=1, rejected_by_reason={"too_old": 1},

@@ -374,6 +374,8 @@ class CompanionProcess:
         self.answers_resent = 0  # frames the stand-in sent again, answered again
         self.frame_copies = 0  # copies of a frame datagram not answered (held, or older)
         self.held_frames = 0  # frames taken only once missing coordination had come
+        self._loop_cpu_s = 0.0  # CPU time of the runs of the loop that have ended
+        self._loop_cpu0: float | None = None  # process time at the start of the run going on
 
     def _tlog(self, path: Path) -> TlogWriter:
         w = TlogWriter(path)
@@ -623,7 +625,21 @@ class CompanionProcess:
         self._held = self._held_retry = None
         self._take(msgs, now)
 
+    @property
+    def loop_cpu_s(self) -> float:
+        """This process's CPU time (user + system) in :meth:`run` so far (benchmarks)."""
+        if self._loop_cpu0 is None:
+            return self._loop_cpu_s
+        return self._loop_cpu_s + time.process_time() - self._loop_cpu0
+
     def run(self, signals: StopSignals) -> None:
+        self._loop_cpu0 = time.process_time()
+        try:
+            self._run(signals)
+        finally:
+            self._loop_cpu_s, self._loop_cpu0 = self.loop_cpu_s, None
+
+    def _run(self, signals: StopSignals) -> None:
         parent = ParentWatch(self.opts.exit_with_parent)
         ap, nl = self.autopilot, self.neighbours
         # one poll set for the whole run, the coordination socket in it in lockstep too (a
@@ -686,7 +702,7 @@ class CompanionProcess:
         apc = ap.codec.counters
         return CompanionResult(
             aircraft=self.aid, t_autopilot_us=self.t_us, final=final,
-            status_seq=self._status_seq, stopped_by=self.stopped_by,
+            status_seq=self._status_seq, loop_cpu_s=self.loop_cpu_s, stopped_by=self.stopped_by,
             state=self.core.state.value, totals=totals, extra=self.core.report(self.boot_us),
             events=tuple(events),
             companion=CompanionCounts(
