@@ -497,12 +497,11 @@ class CompanionProcess:
 
     def _step(self) -> None:
         core = self.core
-        ap_us = core.due_autopilot_us
-        assert ap_us is not None
         t_us = core.due_t_us  # None: no guidance this frame (no time base yet)
         inbox = self.neighbours.drain(t_us) if t_us is not None else []
         step = core.poll(inbox)
         assert step is not None
+        ap_us = step.autopilot_us
         if self.status is not None:
             self.status.write(status_row(self._session_us(ap_us), step.status))
         self._say_state()
