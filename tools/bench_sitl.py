@@ -199,7 +199,10 @@ def _sitl(mission, model: str) -> tuple[float, float, dict]:
     sess = s["session"]
     frames = max(sess["frames"], 1)
     per_frame = {k: v / frames * 1e6 for k, v in sess.get("phases_s", {}).items()}
-    per_frame["vehicle_cpu"] = sess.get("loop_cpu_s", {}).get("vehicle", math.nan) / frames * 1e6
+    cpu = sess.get("loop_cpu_s", {})
+    per_frame["vehicle_cpu"] = cpu.get("vehicle", math.nan) / frames * 1e6
+    comps = [v for k, v in cpu.items() if k.startswith("companion_")]
+    per_frame["companion_cpu"] = (sum(comps) / len(comps) if comps else math.nan) / frames * 1e6
     return sess["loop_wall_s"], total, per_frame
 
 
@@ -345,7 +348,8 @@ def targets(args) -> int:
     if not phases:
         return 0
     print("where a lockstep frame of the SITL goes (3 aircraft, vehicle process, µs per frame; "
-          "the phases in wall time, vehicle_cpu the process's CPU time in the loop):")
+          "the phases in wall time; vehicle_cpu the process's CPU time in the loop, "
+          "companion_cpu a companion's, the mean of the three):")
     print("  " + ", ".join(f"{k} {med(p[k] for p in phases):.0f}" for k in phases[0]))
     return 0
 

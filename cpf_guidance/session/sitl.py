@@ -678,7 +678,8 @@ def _write_results(out: Path, mission: Mission, model: str, opts: SessionOptions
     session = {
         "lockstep": not opts.realtime,
         "loop_wall_s": loop,
-        "loop_cpu_s": {"vehicle": vres.loop_cpu_s if vres is not None else 0.0},
+        "loop_cpu_s": {"vehicle": vres.loop_cpu_s if vres is not None else 0.0,
+                       **{f"companion_{aid}": c.loop_cpu_s for aid, c in companions.items()}},
         "loop_real_time_factor": sim_s / loop if loop > 0 else math.nan,
         "frames": frames,
         "phases_s": dict(vres.phases_s) if vres is not None else {},
