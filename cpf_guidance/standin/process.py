@@ -235,7 +235,7 @@ class VehicleProcess:
         self.overruns = 0
         self._parent = ParentWatch(opts.exit_with_parent)
         self._by_fd = {h.fileno(): h for h in self.hosted.values()}
-        self._fds: list[int] | None = None
+        self._poll: tuple[int, select.poll] | None = None  # (signals' fd, the poll set)
 
     # ------------------------------------------------------------------ I/O
     def _transmit(self, h: Hosted, datagrams: tuple[bytes, bytes]) -> None:
@@ -397,7 +397,7 @@ class VehicleProcess:
         deadline = now + timeout_s
         socks = list(self.hosted.values()) if waited is None else waited
         by_fd = self._by_fd
-        fds = self._fds_of(signals)
+        poll = self._poll_of(signals)
         if resend:
             for h in socks:
                 h.retry = RESEND.start(now)
@@ -416,12 +416,12 @@ class VehicleProcess:
                         if h.retry.fire(now):
                             self._resend_frame(h)
                         wait_s = min(wait_s, h.retry.due_s - now)
-            ready, _, _ = select.select(fds, [], [], max(wait_s, 0.0))
+            ready = poll(max(wait_s, 0.0) * 1000.0)
             if signals.stopped or parent.orphaned():
                 self.outcome = RunOutcome.INTERRUPTED
                 self.reason = "stopped by a signal" if signals.stopped else "parent died"
                 return False
-            for fd in ready:
+            for fd, _ in ready:
                 h = by_fd.get(fd)
                 if h is not None:
                     self._receive(h, t_us)
@@ -431,11 +431,15 @@ class VehicleProcess:
                 return False
         return True
 
-    def _fds_of(self, signals: StopSignals) -> list[int]:
-        """The descriptors a wait selects on: every aircraft's socket and ``signals``."""
-        if self._fds is None or self._fds[-1] != signals.fileno():
-            self._fds = [*self._by_fd, signals.fileno()]
-        return self._fds
+    def _poll_of(self, signals: StopSignals):
+        """``poll(timeout_ms)`` of every aircraft's socket and ``signals``, registered once
+        (again if ``signals`` is another): what the waits block in."""
+        if self._poll is None or self._poll[0] != signals.fileno():
+            p = select.poll()
+            for fd in (*self._by_fd, signals.fileno()):
+                p.register(fd, select.POLLIN)
+            self._poll = (signals.fileno(), p)
+        return self._poll[1].poll
 
     @staticmethod
     def _is_done(h: Hosted, t_us: int) -> bool:
@@ -658,12 +662,12 @@ class VehicleProcess:
                         if left < -seconds(frame):
                             self.overruns += 1
                         break
-                    ready, _, _ = select.select(self._fds_of(signals), [], [], left)
+                    ready = self._poll_of(signals)(left * 1000.0)
                     if signals.stopped or parent.orphaned():
                         self.outcome = RunOutcome.INTERRUPTED
                         self.reason = "stopped by a signal" if signals.stopped else "parent died"
                         return
-                    for fd in ready:
+                    for fd, _ in ready:
                         if fd in self._by_fd:
                             self._receive(self._by_fd[fd], t_us + frame)
                     if self.mismatched:
