@@ -5,6 +5,7 @@ simulator, and no import is placed inside a function to dodge a cycle."""
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "cpf_guidance"
@@ -36,9 +37,12 @@ def _part(module: str) -> str:
     return module.split(".")[1]
 
 
-def _imports(path: Path):
-    """(module imported, inside a function?) for every cpf_guidance import in ``path``."""
+@functools.cache
+def _imports(path: Path) -> tuple[tuple[str, bool], ...]:
+    """(module imported, inside a function?) for every cpf_guidance import in ``path``
+    (read once per test process: the three tests below walk the same files)."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
+    out = []
     nested: set[int] = set()
     for node in ast.walk(tree):
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
@@ -51,9 +55,9 @@ def _imports(path: Path):
             names = [a.name for a in node.names]
         else:
             continue
-        for name in names:
-            if name.startswith("cpf_guidance."):
-                yield name, id(node) in nested
+        out.extend((name, id(node) in nested) for name in names
+                   if name.startswith("cpf_guidance."))
+    return tuple(out)
 
 
 def _modules():

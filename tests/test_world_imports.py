@@ -8,6 +8,7 @@ statistic, ``MAVLink.startup_time = time.time()``, which nothing in cpf_guidance
 """
 
 import ast
+import functools
 import pathlib
 
 import pytest
@@ -28,14 +29,22 @@ def _module_file(name: str) -> pathlib.Path | None:
     return None
 
 
-def _imports(name: str, path: pathlib.Path):
+@functools.cache
+def _tree(path: pathlib.Path) -> ast.Module:
+    """The parsed source of ``path``, once per test process (the dialect alone is 2.3 MB,
+    about a second to parse)."""
+    return ast.parse(path.read_text(encoding="utf-8"))
+
+
+@functools.cache
+def _imports(name: str, path: pathlib.Path) -> tuple[str, ...]:
     """Every module name an import statement of ``path`` (module ``name``) names, with
     ``from X import y`` also giving X.y (y may be a submodule)."""
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+    out = []
+    for node in ast.walk(_tree(path)):
         if isinstance(node, ast.Import):
-            for a in node.names:
-                yield a.name
+            out.extend(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 parts = package.split(".")
@@ -43,9 +52,9 @@ def _imports(name: str, path: pathlib.Path):
                 mod = f"{base}.{node.module}" if node.module else base
             else:
                 mod = node.module or ""
-            yield mod
-            for a in node.names:
-                yield f"{mod}.{a.name}"
+            out.append(mod)
+            out.extend(f"{mod}.{a.name}" for a in node.names)
+    return tuple(out)
 
 
 def forbidden_imports(root: str) -> dict[str, list[str]]:
@@ -77,8 +86,7 @@ def test_sans_io_modules_reach_no_socket_select_time_threading_subprocess(module
 
 
 def test_the_dialect_reads_the_clock_only_for_its_startup_statistic():
-    path = _module_file("cpf_guidance.wire.cpfmav")
-    tree = ast.parse(path.read_text(encoding="utf-8"))
+    tree = _tree(_module_file("cpf_guidance.wire.cpfmav"))
     uses = [node for node in ast.walk(tree) if isinstance(node, ast.Attribute)
             and isinstance(node.value, ast.Name) and node.value.id == "time"]
     assert [ast.unparse(u) for u in uses] == ["time.time"]
