@@ -29,9 +29,12 @@ sitl: $(STAMP) bytecode
 	$(VENV)/bin/cpf sitl $(MISSION) --out $(OUT)
 
 PYTEST_ARGS ?=
+# pytest-xdist workers (0: one process, no xdist); a module whose tests share an expensive
+# module-scoped run is kept on one worker by its xdist_group mark (--dist loadgroup)
+TEST_WORKERS ?= 2
 
 test: $(STAMP) bytecode
-	$(VENV)/bin/python -m pytest -q $(PYTEST_ARGS)
+	$(VENV)/bin/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup $(PYTEST_ARGS)
 
 clean:
 	rm -rf $(VENV) runs

@@ -25,7 +25,10 @@ ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "mission_configs" / "paper_fig3.yaml"
 VOLATILE = ("wall_s", "real_time_factor", "loop_wall_s")
 
-pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
+# the module's tests share one cluster (a module-scoped fixture): under pytest-xdist
+# (--dist loadgroup) one worker runs them all
+pytestmark = [pytest.mark.timeout(120), pytest.mark.slow,
+              pytest.mark.xdist_group("test_campaign_run")]
 # the workers unpickle this module's task functions by value, wherever they run
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
 

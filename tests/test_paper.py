@@ -6,6 +6,10 @@ import pytest
 from cpf_guidance.mission import load_mission
 from cpf_guidance.session.inprocess import run_inprocess
 
+# one worker runs the whole module under pytest-xdist (--dist loadgroup): its tests
+# share the six Fig. 3 runs (a module-scoped fixture), computed once
+pytestmark = pytest.mark.xdist_group("test_paper")
+
 PAPER_EVENTS = (19, 16, 20)
 
 

@@ -19,6 +19,10 @@ from cpf_guidance.mission import load_mission, mission_with
 from cpf_guidance.vehicles.jsbsim_team import make_jsbsim_team, make_jsbsim_vehicle
 from cpf_guidance.session.inprocess import run_inprocess
 
+# one worker runs the whole module under pytest-xdist (--dist loadgroup): its tests
+# share the 45 s default-mission run (a module-scoped fixture), computed once
+pytestmark = pytest.mark.xdist_group("test_team")
+
 DEFAULT = "mission_configs/default.yaml"
 TURBULENCE = "mission_configs/default_turbulence.yaml"
 

@@ -20,6 +20,10 @@ from cpf_guidance.results import RunOutcome
 from cpf_guidance.vehicles.base import TRUTH_KEYS, Vehicle, VehicleOutcome
 from cpf_guidance.vehicles.teams import VEHICLE_FACTORIES
 
+# one worker runs the whole module under pytest-xdist (--dist loadgroup): its tests
+# share each model's turned team (a module-scoped fixture), computed once
+pytestmark = pytest.mark.xdist_group("test_vehicle_contract")
+
 DEFAULT = "mission_configs/default.yaml"
 MODELS = sorted(VEHICLE_FACTORIES)
 QUIET = ["environment.noise={}"]  # no estimation errors

@@ -47,6 +47,10 @@ from cpf_guidance.mission import load_mission
 from cpf_guidance.session.inprocess import run_inprocess
 from cpf_guidance.session.sitl import SessionOptions, run_session
 
+# one worker runs the whole module under pytest-xdist (--dist loadgroup): its tests
+# share the three clock runs (a module-scoped fixture), computed once
+pytestmark = pytest.mark.xdist_group("test_sitl_clock")
+
 BASE = ["coordination.mu_m=0.01", "session.duration_s=15"]
 BOOTS_S = {1: 2.0, 2: 6.5, 3: 0.25}
 BOOTS = [f"aircraft[{aid - 1}].standin.boot_s={b}" for aid, b in BOOTS_S.items()]

@@ -24,6 +24,10 @@ from cpf_guidance.mission import load_mission
 from cpf_guidance.session.inprocess import run_inprocess
 from cpf_guidance.session.sitl import SessionOptions, run_session
 
+# one worker runs the whole module under pytest-xdist (--dist loadgroup): its tests
+# share the faulty session and its reference (a module-scoped fixture), computed once
+pytestmark = pytest.mark.xdist_group("test_sitl_faults")
+
 FAULTS = [
     "coordination.mu_m=0.01", "coordination.refresh_s=0.5",
     "coordination.silence_timeout_s=1.5", "session.duration_s=10",

@@ -14,6 +14,10 @@ from cpf_guidance.session.runfolder import read_events
 from cpf_guidance.session.inprocess import run_inprocess
 from cpf_guidance.session.sitl import SessionOptions, run_session
 
+# one worker runs the whole module under pytest-xdist (--dist loadgroup): its tests
+# share the two lockstep sessions and their reference (a module-scoped fixture), computed once
+pytestmark = pytest.mark.xdist_group("test_sitl_session")
+
 FIG3_6S = ["coordination.mu_m=0.01", "session.duration_s=6"]
 
 
