@@ -1,5 +1,6 @@
 """Consensus and triggering, run on coordinators alone over the in-memory bus."""
 
+import bisect
 import math
 
 import numpy as np
@@ -89,14 +90,22 @@ def test_inter_event_times_never_below_the_lower_bound(g, seed, beta, mode, mu):
 
 def knowledge_q(agent, events, t, frame_s, vd, delivered_after):
     """Independent reconstruction of agent i's q_i(t): its own θ from its own events, each
-    neighbour's θ from the last event of that neighbour that had reached i by t."""
+    neighbour's θ from the last event of that neighbour that had reached i by t. ``events``
+    lists each agent's events in time order (checked by ``assert_in_time_order``)."""
     def theta_of(evs, t_now, known_after):
-        known = [e for e in evs if e.t_s + known_after <= t_now + 1e-12]
-        e = known[-1]
+        # the events with t_s + known_after <= t_now + 1e-12 are a prefix of the list
+        known = bisect.bisect_right(evs, t_now + 1e-12, key=lambda e: e.t_s + known_after)
+        assert known > 0, "no event of this aircraft known yet"
+        e = evs[known - 1]
         return e.theta_m + (vd + e.vr_mps) * (t_now - e.t_s)
 
     own = theta_of(events[agent.p.agent_id], t, 0.0)
     return sum(own - theta_of(events[j], t, delivered_after) for j in agent.p.neighbours)
+
+
+def assert_in_time_order(events) -> None:
+    for aid, evs in events.items():
+        assert all(a.t_s <= b.t_s for a, b in zip(evs, evs[1:])), aid
 
 
 @pytest.mark.parametrize("mu", [0.0, 0.01])
@@ -119,6 +128,7 @@ def test_self_schedule_equals_a_fine_step_event_check(mu):
     tol = 1e-9
     coords, _ = run_team(graph, [0.0, 2.0, 4.0], Mode.SELF, beta, mu, frames=2000)
     events = {aid: c.events for aid, c in coords.items()}
+    assert_in_time_order(events)
     b = lower_bound(beta, 3)
     meaningful = 0
     for aid, c in coords.items():
@@ -156,6 +166,7 @@ def test_event_and_self_modes_agree_up_to_one_step(mu):
     ce, _ = run_team(graph, [0.0, 2.0, 4.0], Mode.EVENT, beta, mu, frames=2000)
     cs, _ = run_team(graph, [0.0, 2.0, 4.0], Mode.SELF, beta, mu, frames=2000)
     events_s = {aid: c.events for aid, c in cs.items()}
+    assert_in_time_order(events_s)
     partings = 0
     for aid in (1, 2, 3):
         te = [e.t_s for e in ce[aid].events]
