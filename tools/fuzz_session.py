@@ -31,6 +31,9 @@ order, datagrams of these kinds to every port in turn:
   own destination and to the others;
 - ``stranger``: valid unsigned messages from a system that is not in the mission.
 
+It says ``fuzz_session: waiting for a session in DIR`` on stderr once it is loaded, so a
+caller can start it first and the session after that line.
+
 It never sends a HEARTBEAT, not even a replayed one (a stand-in answers one from another
 system by streaming its telemetry to the sender, as ArduPilot does to a GCS, up to four
 such peers: that is an amplification of one datagram into a stream, by design, and not
@@ -42,6 +45,7 @@ what this tool tests). It stops when the session's vehicle process has written i
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import json
 import random
@@ -83,8 +87,10 @@ def _frame_v1(msgid: int, payload: bytes, crc_extra: int, sysid: int, compid: in
     return hdr + payload + struct.pack("<H", crc.crc)
 
 
+@functools.cache
 def _other_dialects() -> list[tuple[int, int, int]]:
-    """(message id, crc_extra, payload size) of other dialects' messages we cannot read."""
+    """(message id, crc_extra, payload size) of other dialects' messages we cannot read
+    (importing the dialects takes a while: loaded once, before the session is up)."""
     ours = cpfmav.mavlink_map
     out = []
     for name in ("development", "ASLUAV", "storm32", "ualberta", "matrixpilot"):
@@ -315,6 +321,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--report", help="where to write what was sent (default DIR/fuzz.json)")
     args = ap.parse_args(argv)
     run = Path(args.run)
+    _other_dialects()
+    # loaded: whoever started this tool may start the session now (it fuzzes from the
+    # moment the companions are up)
+    print(f"fuzz_session: waiting for a session in {run}", file=sys.stderr, flush=True)
     if not wait_for_session(run, args.wait):
         print(f"fuzz_session: no running session in {run}", file=sys.stderr)
         return 2

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import os
+import select
 import signal
 import struct
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -59,6 +61,23 @@ def sigkill_when_ready(proc: subprocess.Popen, ready: Path, out: Path, match,
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def start_fuzzer(out: Path, *args: str, timeout_s: float = 120.0) -> subprocess.Popen:
+    """tools/fuzz_session.py on the run folder ``out`` (not started yet), returned once it
+    is loaded and waits for the session (its first line on stderr). Start the session
+    after this: the fuzzer then sends from the moment the companions are up, however busy
+    the machine is (started together, a loaded machine could let the session fly its
+    frames while the fuzzer was still importing)."""
+    fz = subprocess.Popen([sys.executable, str(ROOT / "tools" / "fuzz_session.py"), str(out),
+                           *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    ready, _, _ = select.select([fz.stderr], [], [], timeout_s)
+    line = fz.stderr.readline() if ready else ""
+    if not line.startswith("fuzz_session: waiting for a session"):
+        fz.kill()
+        fz.wait()
+        raise AssertionError(f"fuzz_session did not start: {line}{fz.stderr.read()}")
+    return fz
 
 
 def read_tlog(path: Path) -> list[tuple[int, object]]:

@@ -16,7 +16,7 @@ import json
 import subprocess
 import sys
 
-from sitl_helpers import FIG3, ROOT
+from sitl_helpers import FIG3, ROOT, start_fuzzer
 
 from cpf_guidance.mission import load_mission
 from cpf_guidance.session.inprocess import run_inprocess
@@ -30,18 +30,18 @@ def test_fuzzed_session_completes_flies_as_without_and_counts_every_reject(tmp_p
     out = tmp_path / "run"
     ref, _ = run_inprocess(load_mission(FIG3, SETS), "unicycle", tmp_path / "ref", plots=False,
                            road="autopilot")
+    fz = start_fuzzer(out, "--rate", "800", "--seed", "5")
     sitl = subprocess.Popen([sys.executable, "-m", "cpf_guidance", "sitl", FIG3, "--out",
                              str(out), "--no-plots", "--quiet",
                              *[x for kv in SETS for x in ("--set", kv)]], cwd=ROOT)
     try:
-        fz = subprocess.run([sys.executable, str(ROOT / "tools" / "fuzz_session.py"), str(out),
-                             "--rate", "800", "--seed", "5"], capture_output=True, text=True,
-                            check=False, timeout=120)
-        assert fz.returncode == 0, fz.stderr
+        assert fz.wait(120) == 0, fz.stderr.read()
         assert sitl.wait(120) == 0
     finally:
-        if sitl.poll() is None:
-            sitl.kill()
+        for p in (sitl, fz):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
     s = json.loads((out / "summary.json").read_text())
     rep = json.loads((out / "fuzz.json").read_text())
     assert s["outcome"] == "completed"

@@ -18,7 +18,7 @@ import subprocess
 import sys
 
 import pytest
-from sitl_helpers import FIG3, ROOT
+from sitl_helpers import FIG3, ROOT, start_fuzzer
 
 from cpf_guidance.wire.drops import ENV
 from cpf_guidance.mission import load_mission
@@ -110,18 +110,18 @@ def test_flood_of_hostile_datagrams_with_losses_changes_nothing(tmp_path):
     sets = ["coordination.mu_m=0.01", "session.duration_s=5", "guidance.rate_hz=50"]
     out = tmp_path / "run"
     env = {**os.environ, ENV: "telemetry:*:p0.02:1,ack:*:p0.02:2,coord:*:p0.02:3"}
+    fz = start_fuzzer(out, "--rate", "20000", "--burst", "50", "--seed", "9")
     sitl = subprocess.Popen([sys.executable, "-m", "cpf_guidance", "sitl", FIG3, "--out",
                              str(out), "--no-plots", "--quiet",
                              *[x for kv in sets for x in ("--set", kv)]], cwd=ROOT, env=env)
     try:
-        fz = subprocess.run([sys.executable, str(ROOT / "tools" / "fuzz_session.py"), str(out),
-                             "--rate", "20000", "--burst", "50", "--seed", "9"],
-                            capture_output=True, text=True, check=False, timeout=300)
-        assert fz.returncode == 0, fz.stderr
+        assert fz.wait(300) == 0, fz.stderr.read()
         assert sitl.wait(300) == 0
     finally:
-        if sitl.poll() is None:
-            sitl.kill()
+        for p in (sitl, fz):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
     s = json.loads((out / "summary.json").read_text())
     rep = json.loads((out / "fuzz.json").read_text())
     assert rep["sent"] > 2000
