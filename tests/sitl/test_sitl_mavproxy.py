@@ -21,6 +21,27 @@ MAVPROXY = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent)) or
     "mavproxy.py")
 
 
+def _gpi_sources(gcs_log: Path) -> list[int]:
+    """The system id of every GLOBAL_POSITION_INT in MAVProxy's log."""
+    return [m.get_srcSystem() for _, m in read_tlog(gcs_log)
+            if m.get_type() == "GLOBAL_POSITION_INT"]
+
+
+def _logged_enough(gcs_log: Path, out_txt: Path) -> bool:
+    """MAVProxy said it saw aircraft 1 in GUIDED and logged more than 100 positions of it
+    and positions of all three (its log read while it is written: a frame cut short is not
+    yet enough)."""
+    text = out_txt.read_text(errors="replace")
+    if not all(s in text for s in ("Detected vehicle 1:1 on link 0", "online system 1",
+                                   "Mode GUIDED")):
+        return False
+    try:
+        src = _gpi_sources(gcs_log)
+    except (OSError, AssertionError):
+        return False
+    return set(src) == {1, 2, 3} and src.count(1) > 100
+
+
 @pytest.mark.skipif(MAVPROXY is None, reason="MAVProxy is not installed (pip install MAVProxy)")
 def test_mavproxy_sees_fixed_wings_in_guided_and_logs_their_telemetry(tmp_path):
     (port,) = find_free_udp_ports(1)
@@ -42,7 +63,12 @@ def test_mavproxy_sees_fixed_wings_in_guided_and_logs_their_telemetry(tmp_path):
         s = run_session(SessionOptions(m, tmp_path / "run", plots=False,
                                        gcs=(f"udpout:127.0.0.1:{port}",)))
         assert s["outcome"] == "completed"
-        time.sleep(0.5)
+        # MAVProxy reads and logs at its own pace: stop it once it has logged what the
+        # assertions below look for (a busy machine may keep it behind the session)
+        deadline = time.monotonic() + 60
+        while not _logged_enough(gcs_log, out_txt):
+            assert mp.poll() is None and time.monotonic() < deadline, out_txt.read_text()
+            time.sleep(0.1)
     finally:
         if mp.poll() is None:
             os.killpg(mp.pid, signal.SIGINT)

@@ -16,6 +16,7 @@ from sitl_helpers import FIG3, ROOT, processes_mentioning, read_tlog, wait_no_pr
 
 from cpf_guidance.core.types import MessageKind
 from cpf_guidance.mission import load_mission
+from cpf_guidance.records import read_records
 from cpf_guidance.session.inprocess import run_inprocess
 from cpf_guidance.session.sitl import SessionOptions, run_session
 
@@ -36,6 +37,16 @@ def _wait_for(pred, timeout_s: float, what: str) -> None:
     while not pred():
         assert time.monotonic() < deadline, f"timed out waiting for {what}"
         time.sleep(0.05)
+
+
+def _frames_logged(out: Path) -> int:
+    """Frames of aircraft 1 the vehicle process has written to its record file so far
+    (flushed every half second of wall time)."""
+    path = out / "logs" / "truth_1.rec"
+    try:
+        return len(read_records(path)[1])
+    except (OSError, ValueError):  # not there yet, or its header not yet written
+        return 0
 
 
 def _running_companions(out: Path) -> list[tuple[int, str]]:
@@ -86,7 +97,7 @@ def test_ctrl_c_stops_every_child_and_writes_the_run_folder(tmp_path, sigint):
         _wait_for(lambda: len(_running_companions(out)) == 3 and all(
             (out / "logs" / f"status_{i}.rec").exists() for i in (1, 2, 3)), 300,
             "three companions")
-        time.sleep(0.5)
+        _wait_for(lambda: _frames_logged(out) > 0, 300, "the first frames flown")
         p.send_signal(signal.SIGINT)
         rc = p.wait(30)
     finally:
