@@ -110,14 +110,17 @@ def test_non_finite_command_refused(make_aircraft) -> None:
         ac.set_commands(math.nan, 100.0, 20.0)
 
 
-def test_c172p_uses_the_installed_model_untouched(origin) -> None:
-    """The wheel's c172p.xml is read, not modified; no temporary folder or output remains."""
+def test_c172p_uses_the_installed_model_untouched(origin, tmp_path, monkeypatch) -> None:
+    """The wheel's c172p.xml is read, not modified; no temporary folder or output remains
+    (in a temporary folder of this test's own: other processes, another test worker say,
+    may be loading a model in the machine's /tmp at the same moment)."""
     src = Path(jsbsim.get_default_root_dir()) / "aircraft" / "c172p" / "c172p.xml"
     digest = hashlib.sha256(src.read_bytes()).hexdigest()
-    tmp = Path(tempfile.gettempdir())
-    before = set(tmp.glob("cpf-jsbsim-*"))
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
     ac = JsbsimAircraft(load_airframe("c172p"), StartState(0, 0, 300, 0, 50), origin)
-    assert set(tmp.glob("cpf-jsbsim-*")) == before
+    assert list(tmp.iterdir()) == []
     assert hashlib.sha256(src.read_bytes()).hexdigest() == digest
     assert ac.fdm.get_output_filename(0) == ""  # no output channel configured
     assert ac.fdm["ap/gains/roll-kp"] == load_airframe("c172p").gains.roll_kp

@@ -71,13 +71,19 @@ def start_fuzzer(out: Path, *args: str, timeout_s: float = 120.0) -> subprocess.
     frames while the fuzzer was still importing)."""
     fz = subprocess.Popen([sys.executable, str(ROOT / "tools" / "fuzz_session.py"), str(out),
                            *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    ready, _, _ = select.select([fz.stderr], [], [], timeout_s)
-    line = fz.stderr.readline() if ready else ""
-    if not line.startswith("fuzz_session: waiting for a session"):
-        fz.kill()
-        fz.wait()
-        raise AssertionError(f"fuzz_session did not start: {line}{fz.stderr.read()}")
-    return fz
+    deadline = time.monotonic() + timeout_s
+    said = []  # what it wrote before (a warning of an import, say)
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([fz.stderr], [], [], max(0.0, deadline - time.monotonic()))
+        line = fz.stderr.readline() if ready else ""
+        if line.startswith("fuzz_session: waiting for a session"):
+            return fz
+        if not line:  # it ended, or the deadline passed
+            break
+        said.append(line)
+    fz.kill()
+    fz.wait()
+    raise AssertionError(f"fuzz_session did not start: {''.join(said)}{fz.stderr.read()}")
 
 
 def read_tlog(path: Path) -> list[tuple[int, object]]:
