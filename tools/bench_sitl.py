@@ -18,7 +18,10 @@ is compared with itself):
 - the peak memory (wait4's max RSS) of ``cpf simulate paper_fig3 --model unicycle`` for
   2000 s against 100 s, without and with plots;
 
-plus where a lockstep frame's time goes (the vehicle's phases). Each repetition measures
+plus where a lockstep frame's time goes (the vehicle's phases, each process's CPU per frame)
+and the lockstep's transport alone (a datagram to each of 3 forked processes and back, nothing
+else: how fast this machine's processes wake up now, which moves the SITL figures and not the
+floor; tables compare where it agrees). Each repetition measures
 every figure once, interleaved, so machine noise hits them alike; the table is the median.
 Children (SITL processes, ``cpf`` subprocesses) run this checkout's ``cpf_guidance``.
 
@@ -49,6 +52,8 @@ import argparse
 import copy
 import math
 import os
+import select
+import socket
 import statistics
 import subprocess
 import sys
@@ -173,6 +178,51 @@ def _cpf_help_s() -> float:
     return time.perf_counter() - t0
 
 
+def _transport_us(peers: int = 3, frames: int = 2000) -> float:
+    """µs per frame of the lockstep's transport alone: this process sends a datagram to each
+    of ``peers`` forked processes over UDP on loopback and waits for every answer, frame after
+    frame, with nothing else done. It shows the machine's state (how fast its processes wake
+    up), which moves the SITL figures and not the floor: compare tables only where it agrees."""
+    hub, kids = [], []
+    for _ in range(peers):
+        a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        a.bind(("127.0.0.1", 0))
+        b.bind(("127.0.0.1", 0))
+        a.connect(b.getsockname())
+        b.connect(a.getsockname())
+        pid = os.fork()
+        if pid == 0:  # the peer: answer every datagram until an empty one
+            a.close()
+            while data := b.recv(2048):
+                b.send(data[:100])
+            os._exit(0)
+        b.close()
+        hub.append(a)
+        kids.append(pid)
+    poll = select.poll()
+    for a in hub:
+        poll.register(a.fileno(), select.POLLIN)
+    by_fd = {a.fileno(): a for a in hub}
+    payload = bytes(300)
+    t0 = time.perf_counter()
+    for _ in range(frames):
+        for a in hub:
+            a.send(payload)
+        left = set(by_fd)
+        while left:
+            for fd, _ in poll.poll(1000):
+                by_fd[fd].recv(2048)
+                left.discard(fd)
+    dt = time.perf_counter() - t0
+    for a in hub:
+        a.send(b"")
+        a.close()
+    for pid in kids:
+        os.waitpid(pid, 0)
+    return dt / frames * 1e6
+
+
 def _inproc_loop_s(mission, model: str, road: str) -> float:
     """Wall time of the frame loop of ``cpf simulate`` (the summary's loop_wall_s; for a
     checkout whose summary lacks it, the run minus a two-frame run of the same mission)."""
@@ -257,7 +307,8 @@ def targets(args) -> int:
     runs: dict[str, list[float]] = {k: [] for k, *_ in TARGETS}
     extra: dict[str, list[float]] = {k: [] for k in (
         "floor_3", "floor_3_50", "floor_10", "help_s", "mem100", "mem2000", "mem100p",
-        "mem2000p", "jsbsim_step_us", "agent_step_us", "sitl_total_s", "sitl_loop_s")}
+        "mem2000p", "jsbsim_step_us", "agent_step_us", "sitl_total_s", "sitl_loop_s",
+        "transport_us")}
     phases = []
     sim = [sys.executable, "-m", "cpf_guidance", "simulate", str(fig3), "--model", "unicycle",
            "--quiet"]
@@ -306,6 +357,8 @@ def targets(args) -> int:
             else (nan, nan)
         runs["unicycle_step"].append(agent_s / (floor_a / steps))
         help_s = _cpf_help_s() if "session_overhead" in want else nan
+        transport = _transport_us() if want & {"sitl_3_20hz", "sitl_3_50hz", "sitl_10_ring"} \
+            else nan
         runs["session_overhead"].append((total - loop) / help_s)
         mem = {(d, p): nan for d in (100, 2000) for p in (False, True)}
         if want & {"memory", "memory_plots"}:
@@ -322,7 +375,7 @@ def targets(args) -> int:
                                                    (floor3 if math.isnan(floor_a) else floor_a)
                                                    / steps * 1e6),
                      ("agent_step_us", agent_s * 1e6), ("sitl_total_s", total),
-                     ("sitl_loop_s", loop)):
+                     ("sitl_loop_s", loop), ("transport_us", transport)):
             extra[k].append(v)
     med = statistics.median if args.repeat > 2 else min  # of one or two: the best
     e = {k: med(v) for k, v in extra.items()}
@@ -345,6 +398,9 @@ def targets(args) -> int:
           f"loop {e['sitl_loop_s']:.1f} s, `cpf --help` {e['help_s']:.2f} s; peak memory "
           f"{e['mem100']:.0f} / {e['mem2000']:.0f} MB (100 / 2000 s, no plots), "
           f"{e['mem100p']:.0f} / {e['mem2000p']:.0f} MB with plots")
+    print(f"the lockstep's transport alone (a datagram to each of 3 processes and back, nothing "
+          f"else): {e['transport_us']:.0f} µs per frame; the SITL figures move with it, the "
+          f"floor does not")
     if not phases:
         return 0
     print("where a lockstep frame of the SITL goes (3 aircraft, vehicle process, µs per frame; "
