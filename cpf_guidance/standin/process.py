@@ -405,9 +405,10 @@ class VehicleProcess:
             now = time.monotonic()
             left = deadline - now
             if left <= 0:
-                late = [h.aid for h in socks if not self._is_done(h, t_us)]
+                late = [h for h in socks if not self._is_done(h, t_us)]
                 self.outcome = RunOutcome.TIMEOUT
-                self.reason = f"aircraft {late}: no {what} within {timeout_s:g} s"
+                self.reason = (f"aircraft {[h.aid for h in late]}: no {what} within "
+                               f"{timeout_s:g} s{self._silence_hint(late) if t_us < 0 else ''}")
                 return False
             wait_s = min(left, 0.25)
             if resend:
@@ -430,6 +431,21 @@ class VehicleProcess:
             if self.mismatched:
                 return False
         return True
+
+    @staticmethod
+    def _silence_hint(late: list[Hosted]) -> str:
+        """What a start that timed out with nothing at all on a port means: the companion is
+        not talking to it. A companion speaks to its autopilot first (cpf companion
+        ``--autopilot udpout://`` this port); one given ``udpin://`` waits to be spoken to,
+        as next to a real ArduPlane, and a stand-in speaks only once spoken to."""
+        silent = [h for h in late if h.codec.counters.datagrams_in == 0]
+        if not silent:
+            return ""
+        where = ", ".join(f"{a[0]}:{a[1]}" for a in (h.sock.local_address for h in silent))
+        url = "udpout://{}:{}".format(*silent[0].sock.local_address)
+        return (f"; nothing at all reached aircraft {[h.aid for h in silent]} (UDP {where}): "
+                f"its companion must speak first, with --autopilot {url} (one on udpin:// "
+                f"waits for the stand-in, which waits for it)")
 
     def _poll_of(self, signals: StopSignals):
         """``poll(timeout_ms)`` of every aircraft's socket and ``signals``, registered once

@@ -183,3 +183,36 @@ def test_a_companion_told_to_wait_for_its_go_starts_nothing_when_stdin_closes(tm
     assert r.returncode == 1, r.stderr
     assert "stdin closed before its go line: not started" in r.stderr
     assert not list(logs.glob("*"))
+
+
+def test_a_stand_in_nobody_speaks_to_says_which_port_and_how_to_reach_it():
+    """A lockstep stand-in whose companion never speaks (given ``udpin://``, it waits to be
+    spoken to, as next to a real ArduPlane; the stand-in speaks only once spoken to) ends in
+    a timeout whose reason names the silent aircraft, its port and the udpout URL to use;
+    an aircraft whose port heard something (a stray datagram) is left out of that hint."""
+    import socket
+
+    from cpf_guidance.mission import load_mission
+    from cpf_guidance.results import RunOutcome
+    from cpf_guidance.runtime import StopSignals
+    from cpf_guidance.session.sitl import assign_ports
+    from cpf_guidance.standin.process import VehicleOptions, VehicleProcess
+
+    m = assign_ports(load_mission(FIG3))
+    vp = VehicleProcess(VehicleOptions(m, "unicycle", start_timeout_s=0.5))
+    signals = StopSignals()
+    try:
+        port1 = m.aircraft_by_id(1).link.autopilot_port
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.sendto(b"not mavlink", ("127.0.0.1", port1))  # aircraft 1's port heard this
+        vp.run_lockstep(signals, None)
+    finally:
+        signals.restore()
+        vp.close()
+    assert vp.outcome is RunOutcome.TIMEOUT
+    others = [a.id for a in m.aircraft if a.id != 1]
+    ports = [m.aircraft_by_id(i).link.autopilot_port for i in others]
+    assert vp.reason.startswith(f"aircraft {list(m.ids)}: no companion start (CPF_LOCKSTEP_ACK) "
+                                f"within 0.5 s; nothing at all reached aircraft {others} "
+                                f"(UDP {', '.join(f'127.0.0.1:{p}' for p in ports)}): ")
+    assert f"--autopilot udpout://127.0.0.1:{ports[0]}" in vp.reason
