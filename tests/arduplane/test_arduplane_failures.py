@@ -27,7 +27,7 @@ def test_arming_refused_ends_the_run_with_arduplanes_reason(tmp_path):
         load_mission(mission_file(tmp_path, aircraft=1)), out, Path(BINARY), Physics.BUILTIN,
         defaults=safety,
         plots=False, boot_timeout_s=40.0))
-    assert s["outcome"] == "timeout"
+    assert s["outcome"] == "timeout", s["reason"]
     assert s["reason"].startswith("aircraft 1: ArduPlane refused to arm for 40 s: ")
     assert s["reason"].endswith("Hardware safety switch")
     assert json.loads((out / "summary.json").read_text())["reason"] == s["reason"]
