@@ -47,7 +47,7 @@ WGS84_F = 1.0 / 298.257223563
 _E2 = WGS84_F * (2.0 - WGS84_F)  # first eccentricity squared
 _B_M = WGS84_A_M * (1.0 - WGS84_F)
 _EP2 = _E2 / (1.0 - _E2)  # second eccentricity squared
-# products of those as ecef_to_geodetic's expressions form them (left to right)
+# products of those that ecef_to_geodetic uses (each formed once, as it was left to right)
 _ONE_F = 1.0 - WGS84_F
 _EP2_B = _EP2 * _B_M
 _E2_A = _E2 * WGS84_A_M
@@ -122,12 +122,12 @@ def ecef_to_geodetic(x_m: float, y_m: float, z_m: float) -> tuple[float, float, 
     """
     p = math.hypot(x_m, y_m)
     lon = math.atan2(y_m, x_m)
-    beta = math.atan2(z_m, p * (1.0 - WGS84_F))  # parametric latitude, first guess
+    beta = math.atan2(z_m, p * _ONE_F)  # parametric latitude, first guess
     lat = 0.0
     for _ in range(3):
         sb, cb = math.sin(beta), math.cos(beta)
-        lat = math.atan2(z_m + _EP2 * _B_M * sb * sb * sb, p - _E2 * WGS84_A_M * cb * cb * cb)
-        beta = math.atan2((1.0 - WGS84_F) * math.sin(lat), math.cos(lat))
+        lat = math.atan2(z_m + _EP2_B * sb * sb * sb, p - _E2_A * cb * cb * cb)
+        beta = math.atan2(_ONE_F * math.sin(lat), math.cos(lat))
     sl, cl = math.sin(lat), math.cos(lat)
     n = WGS84_A_M / math.sqrt(1.0 - _E2 * sl * sl)
     # height along the normal, well conditioned at every latitude
@@ -194,9 +194,8 @@ class LocalTangentPlane:
 
         The point (north, east, d) of the tangent plane's normal line that lies at the
         origin's height: h(d) = h0 solved with dh/dd = -cos(angle between normals) ~ -1,
-        each step :meth:`ned_to_geodetic` (its very operations, written out in one place:
-        this runs for every aircraft at every frame, and the result is bit for bit the one
-        of calling it)."""
+        each step :meth:`ned_to_geodetic` (the part of its ECEF sums without d formed once:
+        this runs for every aircraft at every frame; the result is bit for bit the same)."""
         h0 = self.origin.alt_m
         x0, y0, z0 = self._ecef0
         r = self._rot
@@ -205,25 +204,10 @@ class LocalTangentPlane:
         ya = y0 + r[1] * north_m + r[4] * east_m
         za = z0 + r[2] * north_m + r[5] * east_m
         r6, r7, r8 = r[6], r[7], r[8]
-        sin, cos, atan2 = math.sin, math.cos, math.atan2
         d = (north_m * north_m + east_m * east_m) / (2.0 * WGS84_A_M)
         lat = lon = 0.0
         for _ in range(6):
-            x, y, z = xa + r6 * d, ya + r7 * d, za + r8 * d
-            # ecef_to_geodetic
-            p = math.hypot(x, y)
-            lon = atan2(y, x)
-            beta = atan2(z, p * _ONE_F)
-            phi = 0.0
-            for _ in range(3):
-                sb, cb = sin(beta), cos(beta)
-                phi = atan2(z + _EP2_B * sb * sb * sb, p - _E2_A * cb * cb * cb)
-                beta = atan2(_ONE_F * sin(phi), cos(phi))
-            sl, cl = sin(phi), cos(phi)
-            n = WGS84_A_M / math.sqrt(1.0 - _E2 * sl * sl)
-            h = p * cl + z * sl - n * (1.0 - _E2 * sl * sl)
-            lat = math.degrees(phi)
-            lon = math.degrees(lon)
+            lat, lon, h = ecef_to_geodetic(xa + r6 * d, ya + r7 * d, za + r8 * d)
             err = h - h0
             if abs(err) < 1e-9:
                 break

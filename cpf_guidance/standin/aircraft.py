@@ -80,12 +80,8 @@ class StandIn:
                 raise RuntimeError(f"aircraft {self.aircraft_id}: vehicle is at "
                                    f"{truth.t_us} µs, stand-in asked for {t_us} µs")
             self._eas2tas = eas2tas_isa(truth.alt_msl_m)
-            eas = truth.airspeed_mps / self._eas2tas
-            if self.boot_us:
-                self._sensed = self.estimator(truth, airspeed_mps=eas,
-                                              t_us=truth.t_us + self.boot_us)
-            else:
-                self._sensed = self.estimator(truth, airspeed_mps=eas)
+            self._sensed = self.estimator(truth, airspeed_mps=truth.airspeed_mps / self._eas2tas,
+                                          t_us=truth.t_us + self.boot_us)
             self._sensed_t_us = t_us
         return self._sensed
 

@@ -718,7 +718,8 @@ class VehicleProcess:
             outcome=self.outcome, reason=self.reason, model=self.opts.model,
             lockstep=self.opts.lockstep, frames=self.world.frames_done,
             frames_planned=self.n_frames, frame_us=self.frame_us,
-            loop_wall_s=self.loop_wall_s, loop_cpu_s=self.loop_cpu_s, overruns=self.overruns, aircraft=aircraft,
+            loop_wall_s=self.loop_wall_s, loop_cpu_s=self.loop_cpu_s, overruns=self.overruns,
+            aircraft=aircraft,
             phases_s=dict(zip(PHASES, self.phases_s)),
             test_drops=self.drops.report() if self.drops is not None else {})
 
