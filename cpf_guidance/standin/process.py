@@ -100,6 +100,9 @@ from cpf_guidance.vehicles.teams import VEHICLE_FACTORIES
 __all__ = ["VehicleOptions", "VehicleProcess", "run_vehicle"]
 
 _MAX_LEARNED_PEERS = 4
+#: lockstep: how long (wall time) a companion's identity heard without CPF_LOCKSTEP_ACK
+#: before any START may be answered by a START before the run ends as a lockstep mismatch
+MISMATCH_GRACE_S = 5.0
 log = logging.getLogger(__name__)
 #: Where a lockstep frame's wall time goes (vehicle.json ``phases_s``).
 PHASES = ("telemetry_encode", "send", "wait_companions", "commands", "log_advance")
@@ -229,6 +232,9 @@ class VehicleProcess:
         self._truth_keys: dict[int, tuple[str, ...]] = {}  # truth columns of truth_rec[aid]
         self.outcome, self.reason = RunOutcome.COMPLETED, ""
         self.mismatched: set[int] = set()  # aircraft whose companion's lockstep is not ours
+        # lockstep: aircraft that heard a datagram of the other kind before any START, and
+        # from where and when (wall time): mismatched unless a START comes in time
+        self._unconfirmed: dict[int, tuple[Address, float]] = {}
         self.loop_wall_s = 0.0
         self.loop_cpu_s = 0.0  # this process's CPU time in its loop (benchmarks)
         self.phases_s = [0.0] * len(PHASES)  # lockstep: wall time per phase of the frames
@@ -361,29 +367,53 @@ class VehicleProcess:
             t_us >= self.frame_us and last.time_usec == ap(t_us - self.frame_us))
 
     def _mismatch(self, h: Hosted, addr: Address, mine: list) -> bool:
-        """True (the run ends: outcome LOCKSTEP_MISMATCH) if the companion's datagram is of
-        the other lockstep kind: in lockstep, one without any CPF_LOCKSTEP_ACK before the
-        START; in real time, one with an ack. The companion is told (a STATUSTEXT, see
-        :mod:`cpf_guidance.wire.lockstep`) and stderr says it."""
+        """True (the datagram is dropped) if the companion's datagram is of the other
+        lockstep kind: in lockstep, one without any CPF_LOCKSTEP_ACK before the START; in
+        real time, one with an ack. The sender is told (a STATUSTEXT, see
+        :mod:`cpf_guidance.wire.lockstep`). In real time the run ends at once (outcome
+        LOCKSTEP_MISMATCH, stderr says why); in lockstep only if no START has come
+        :data:`MISMATCH_GRACE_S` after (:meth:`_confirm_mismatch`): before its START anyone
+        can send the companion's identity (a forger, a stray), and one datagram must not
+        end a run the real companion is about to start."""
         lockstep = self.opts.lockstep
         acked = any(is_lockstep_ack(m) for m in mine)
         wrong = (not acked and not h.started) if lockstep else acked
         if not wrong:
             return False
         h.sock.sendto(h.codec.encode(mismatch_text(lockstep)), addr)
-        if h.aid not in self.mismatched:
-            self.mismatched.add(h.aid)
+        if lockstep:
+            self._unconfirmed.setdefault(h.aid, (addr, time.monotonic()))
+        else:
+            self._mismatched(h.aid, addr)
+        return True
+
+    def _confirm_mismatch(self) -> None:
+        """Lockstep: each aircraft that heard a datagram of the other kind and still has no
+        START :data:`MISMATCH_GRACE_S` later is mismatched; one that started is not."""
+        now = time.monotonic()
+        for aid, (addr, since) in list(self._unconfirmed.items()):
+            if self.hosted[aid].started:
+                del self._unconfirmed[aid]
+            elif now - since >= MISMATCH_GRACE_S:
+                del self._unconfirmed[aid]
+                self._mismatched(aid, addr)
+
+    def _mismatched(self, aid: int, addr: Address) -> None:
+        """The run ends: aircraft ``aid``'s companion at ``addr`` is not of this vehicle's
+        lockstep kind."""
+        lockstep = self.opts.lockstep
+        if aid not in self.mismatched:
+            self.mismatched.add(aid)
             fix = ("start it with --lockstep, or run cpf vehicle --realtime" if lockstep else
                    "start it without --lockstep, or run cpf vehicle --lockstep")
             why = ("this vehicle runs in lockstep, the companion at {} does not (its "
                    "datagrams carry no CPF_LOCKSTEP_ACK)" if lockstep else
                    "this vehicle runs in real time, the companion at {} is in lockstep (it "
                    "sends CPF_LOCKSTEP_ACK)").format(f"{addr[0]}:{addr[1]}")
-            log.error("aircraft %d: lockstep mismatch: %s: %s", h.aid, why, fix)
+            log.error("aircraft %d: lockstep mismatch: %s: %s", aid, why, fix)
         self.outcome = RunOutcome.LOCKSTEP_MISMATCH
         self.reason = f"aircraft {sorted(self.mismatched)}: the companion's lockstep is not " \
                       f"the vehicle's ({'lockstep' if lockstep else 'real time'})"
-        return True
 
     def _wait(self, signals: StopSignals, done, timeout_s: float, t_us: int,
               what: str, waited: list[Hosted] | None = None, resend: bool = False,
@@ -428,6 +458,8 @@ class VehicleProcess:
                     self._receive(h, t_us)
                     if taken is not None:
                         taken(h)
+            if self._unconfirmed:
+                self._confirm_mismatch()
             if self.mismatched:
                 return False
         return True

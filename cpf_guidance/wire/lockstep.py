@@ -114,8 +114,10 @@ a lockstep companion's every datagram ends with a ``CPF_LOCKSTEP_ACK`` (its firs
 START), a real-time companion's never holds one. A stand-in that sees the other kind
 answers that address with one ``STATUSTEXT`` (severity ERROR) that starts with
 :data:`MISMATCH_PREFIX` (:func:`mismatch_text`: which side it is on), says so on its
-stderr and ends its run (outcome ``lockstep_mismatch``); a companion that receives that
-text from its autopilot says so and stops (exit status 2). Neither waits at frame 0.
+stderr and ends its run (outcome ``lockstep_mismatch``; a lockstep stand-in once no START
+has followed within its grace, ``standin.process.MISMATCH_GRACE_S``, since a forger can send
+a companion's identity before it starts); a companion that receives that text from its
+autopilot says so and stops (exit status 2). Neither waits at frame 0.
 """
 
 from __future__ import annotations

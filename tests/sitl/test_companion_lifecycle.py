@@ -216,3 +216,49 @@ def test_a_stand_in_nobody_speaks_to_says_which_port_and_how_to_reach_it():
                                 f"within 0.5 s; nothing at all reached aircraft {others} "
                                 f"(UDP {', '.join(f'127.0.0.1:{p}' for p in ports)}): ")
     assert f"--autopilot udpout://127.0.0.1:{ports[0]}" in vp.reason
+
+
+@pytest.mark.parametrize("then_start", [True, False], ids=["then its START", "nothing more"])
+def test_one_datagram_of_the_other_kind_before_the_start_does_not_end_the_run(then_start):
+    """Before its START anyone can send a companion's identity (a forger, a stray): a
+    lockstep stand-in that hears one such datagram without CPF_LOCKSTEP_ACK tells the
+    sender and waits; the real companion's START then wins (the run goes on, here to the
+    first frame's ack, which no one sends); with no START within MISMATCH_GRACE_S it is a
+    lockstep mismatch."""
+    import socket
+
+    from cpf_guidance.mission import load_mission
+    from cpf_guidance.results import RunOutcome
+    from cpf_guidance.runtime import StopSignals
+    from cpf_guidance.session.sitl import assign_ports
+    from cpf_guidance.standin.process import MISMATCH_GRACE_S, VehicleOptions, VehicleProcess
+    from cpf_guidance.wire.codec import LinkCodec
+    from cpf_guidance.wire.lockstep import lockstep_ack
+    from cpf_guidance.wire import cpfmav
+
+    m = assign_ports(load_mission(FIG3))
+    vp = VehicleProcess(VehicleOptions(m, "unicycle", start_timeout_s=MISMATCH_GRACE_S + 5.0,
+                                       lockstep_timeout_s=0.5))
+    signals = StopSignals()
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as forger, \
+                socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as real:
+            hb = cpfmav.MAVLink_heartbeat_message(cpfmav.MAV_TYPE_ONBOARD_CONTROLLER,
+                                                  cpfmav.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+            port1 = m.aircraft_by_id(1).link.autopilot_port
+            forger.sendto(LinkCodec(1, 191).encode(hb), ("127.0.0.1", port1))
+            if then_start:
+                for a in m.aircraft:
+                    real.sendto(LinkCodec(a.id, 191).encode(lockstep_ack(0, a.id, 1,
+                                                                          start=True)),
+                                ("127.0.0.1", a.link.autopilot_port))
+            vp.run_lockstep(signals, None)
+    finally:
+        signals.restore()
+        vp.close()
+    if then_start:
+        assert vp.outcome is RunOutcome.TIMEOUT, vp.reason
+        assert "no lockstep ack for t = 0 s" in vp.reason
+    else:
+        assert vp.outcome is RunOutcome.LOCKSTEP_MISMATCH, vp.reason
+        assert vp.mismatched == {1}
