@@ -150,6 +150,13 @@ TARGETS = (
 )
 
 
+#: the lockstep's shape alone (:func:`_lockstep_shape_s`) beside each SITL figure:
+#: {key: (the figure whose mission it flies, pipelined)}
+SHAPES = {f"{kind}_{n}": (fig, kind == "pipelined")
+          for kind in ("shape", "pipelined")
+          for n, fig in (("3", "sitl_3_20hz"), ("3_50", "sitl_3_50hz"), ("10", "sitl_10_ring"))}
+
+
 def _child_env() -> dict[str, str]:
     """The environment of child processes: this checkout's cpf_guidance first."""
     env = dict(os.environ)
@@ -178,13 +185,12 @@ def _cpf_help_s() -> float:
     return time.perf_counter() - t0
 
 
-def _transport_us(peers: int = 3, frames: int = 2000) -> float:
-    """µs per frame of the lockstep's transport alone: this process sends a datagram to each
-    of ``peers`` forked processes over UDP on loopback and waits for every answer, frame after
-    frame, with nothing else done. It shows the machine's state (how fast its processes wake
-    up), which moves the SITL figures and not the floor: compare tables only where it agrees."""
+def _echo_peers(n: int) -> tuple[list[socket.socket], list[int]]:
+    """``n`` forked processes, each on its own pair of connected UDP sockets over loopback,
+    each answering every datagram at once (its first 100 bytes back) until an empty one:
+    the hub's sockets and the processes' pids (:func:`_stop_peers` ends them)."""
     hub, kids = [], []
-    for _ in range(peers):
+    for _ in range(n):
         a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         a.bind(("127.0.0.1", 0))
@@ -200,27 +206,87 @@ def _transport_us(peers: int = 3, frames: int = 2000) -> float:
         b.close()
         hub.append(a)
         kids.append(pid)
-    poll = select.poll()
-    for a in hub:
-        poll.register(a.fileno(), select.POLLIN)
-    by_fd = {a.fileno(): a for a in hub}
-    payload = bytes(300)
-    t0 = time.perf_counter()
-    for _ in range(frames):
-        for a in hub:
-            a.send(payload)
-        left = set(by_fd)
-        while left:
-            for fd, _ in poll.poll(1000):
-                by_fd[fd].recv(2048)
-                left.discard(fd)
-    dt = time.perf_counter() - t0
+    return hub, kids
+
+
+def _stop_peers(hub: list[socket.socket], kids: list[int]) -> None:
     for a in hub:
         a.send(b"")
         a.close()
     for pid in kids:
         os.waitpid(pid, 0)
-    return dt / frames * 1e6
+
+
+def _lockstep_frames(hub: list[socket.socket], frames: int, at_answer=None, after_send=None,
+                     size: int = 300) -> float:
+    """Wall time of ``frames`` lockstep frames over ``hub`` (:func:`_echo_peers`): a datagram
+    of ``size`` bytes to each peer, ``after_send()`` once they are out, then each answer
+    awaited and ``at_answer(i)`` called with its peer's index as it comes."""
+    poll = select.poll()
+    for a in hub:
+        poll.register(a.fileno(), select.POLLIN)
+    index = {a.fileno(): (i, a) for i, a in enumerate(hub)}
+    payload = bytes(size)
+    t0 = time.perf_counter()
+    for _ in range(frames):
+        for a in hub:
+            a.send(payload)
+        if after_send is not None:
+            after_send()
+        left = len(hub)
+        while left:
+            for fd, _ in poll.poll(1000):
+                i, a = index[fd]
+                a.recv(2048)
+                left -= 1
+                if at_answer is not None:
+                    at_answer(i)
+    return time.perf_counter() - t0
+
+
+def _transport_us(peers: int = 3, frames: int = 2000) -> float:
+    """µs per frame of the lockstep's transport alone: this process sends a datagram to each
+    of ``peers`` forked processes over UDP on loopback and waits for every answer, frame after
+    frame, with nothing else done. It shows the machine's state (how fast its processes wake
+    up), which moves the SITL figures and not the floor: compare tables only where it agrees."""
+    hub, kids = _echo_peers(peers)
+    try:
+        return _lockstep_frames(hub, frames) / frames * 1e6
+    finally:
+        _stop_peers(hub, kids)
+
+
+def _lockstep_shape_s(mission, pipelined: bool = False) -> float:
+    """Wall time of the lockstep's shape with nothing else in it, for ``mission``'s aircraft,
+    rates and time: per frame a datagram to each aircraft's own forked process, which answers
+    at once (:func:`_echo_peers`), and each aircraft's bare JSBSim (``FGFDMExec.run()`` for
+    its steps of the frame, as :func:`run_bare` steps it) flown at its process's answer, as
+    ``cpf vehicle`` flies an aircraft at its companion's answer. No code in a SITL of one
+    process per aircraft can bring its loop below this. ``pipelined``: every aircraft flown
+    right after the datagrams went out, the answers awaited after (the physics overlapping
+    the round trip; a frame of command delay, which this project's lockstep does not have)."""
+    from bench_jsbsim_team import make_jsbsim_team
+
+    hub, kids = _echo_peers(len(mission.aircraft))  # forked before JSBSim is loaded
+    try:
+        runs = [v.aircraft.fdm.run for v in make_jsbsim_team(mission).values()]
+        per_frame = round(mission.model.jsbsim.rate_hz / mission.guidance.rate_hz)
+        frames = round(mission.session.duration_s * mission.guidance.rate_hz)
+
+        def fly(i: int) -> None:
+            run = runs[i]
+            for _ in range(per_frame):
+                run()
+
+        def fly_all() -> None:
+            for i in range(len(runs)):
+                fly(i)
+
+        if pipelined:
+            return _lockstep_frames(hub, frames, after_send=fly_all)
+        return _lockstep_frames(hub, frames, at_answer=fly)
+    finally:
+        _stop_peers(hub, kids)
 
 
 def _inproc_loop_s(mission, model: str, road: str) -> float:
@@ -308,7 +374,7 @@ def targets(args) -> int:
     extra: dict[str, list[float]] = {k: [] for k in (
         "floor_3", "floor_3_50", "floor_10", "help_s", "mem100", "mem2000", "mem100p",
         "mem2000p", "jsbsim_step_us", "agent_step_us", "sitl_total_s", "sitl_loop_s",
-        "transport_us")}
+        "transport_us", *SHAPES)}
     phases = []
     sim = [sys.executable, "-m", "cpf_guidance", "simulate", str(fig3), "--model", "unicycle",
            "--quiet"]
@@ -360,6 +426,11 @@ def targets(args) -> int:
         transport = _transport_us() if want & {"sitl_3_20hz", "sitl_3_50hz", "sitl_10_ring"} \
             else nan
         runs["session_overhead"].append((total - loop) / help_s)
+        for key, (fig, pipelined) in SHAPES.items():
+            m = {"sitl_3_20hz": m3, "sitl_3_50hz": m3_50, "sitl_10_ring": m10}[fig]
+            shape, floor = beside(m, lambda: _lockstep_shape_s(m, pipelined)) \
+                if fig in want else (nan, nan)
+            extra[key].append(shape / floor)
         mem = {(d, p): nan for d in (100, 2000) for p in (False, True)}
         if want & {"memory", "memory_plots"}:
             with tempfile.TemporaryDirectory(prefix="bench_mem_") as tmp:
@@ -401,6 +472,13 @@ def targets(args) -> int:
     print(f"the lockstep's transport alone (a datagram to each of 3 processes and back, nothing "
           f"else): {e['transport_us']:.0f} µs per frame; the SITL figures move with it, the "
           f"floor does not")
+    print("the lockstep's shape with nothing else in it (each aircraft's bare JSBSim flown at "
+          "the answer of its own forked process, which answers at once; a floor no code in a "
+          "SITL of one process per aircraft can go below on this machine): "
+          + ", ".join(f"{e[f'shape_{k}']:.2f}x" for k in ("3", "3_50", "10"))
+          + " the floor (3 aircraft, 50 Hz, 10); the physics flown while the processes answer "
+          "(a frame of command delay, not this lockstep): "
+          + ", ".join(f"{e[f'pipelined_{k}']:.2f}x" for k in ("3", "3_50", "10")))
     if not phases:
         return 0
     print("where a lockstep frame of the SITL goes (3 aircraft, vehicle process, µs per frame; "
