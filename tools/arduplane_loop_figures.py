@@ -114,7 +114,7 @@ def fly(binary: str, airframe: str, out: Path, settle_s: float) -> tuple[Path, i
     mission = load_mission(mpath)
     a = mission.aircraft[0]
     [me_port, pilot_port] = find_free_udp_ports(2)
-    [instance] = pick_instances(1)
+    [instance] = pick_instances(1).numbers  # locked until this tool exits
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
     me = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

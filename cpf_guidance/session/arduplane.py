@@ -44,12 +44,14 @@ model); nothing of it reaches the guidance, which runs on the aircraft's GPS tim
 from __future__ import annotations
 
 import enum
+import fcntl
 import math
 import os
 import select
 import signal
 import socket
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -246,12 +248,67 @@ def _instance_free(n: int) -> bool:
     return True
 
 
-def pick_instances(count: int, limit: int = 60) -> list[int]:
-    """``count`` ArduPilot instance numbers whose ports are free now."""
-    out = [n for n in range(limit) if _instance_free(n)][:count]
-    if len(out) < count:
+#: the folder of the instance locks, one file per ArduPilot instance number, machine-wide
+INSTANCE_LOCKS = Path(tempfile.gettempdir()) / "cpf-arduplane-instances"
+
+
+@dataclass(frozen=True)
+class InstanceLease:
+    """ArduPilot instance numbers held by this process: an exclusive ``flock`` on one file
+    per number in :data:`INSTANCE_LOCKS`, held until :meth:`release` or the process's end
+    (however it ends: the kernel drops the locks), so that two cpf sessions started at the
+    same moment on one machine never pick the same instance. Without the locks both saw
+    its ports free and the second ArduPlane failed with "bind failed on port 5760"."""
+
+    numbers: tuple[int, ...]
+    _fds: tuple[int, ...] = ()
+
+    def release(self) -> None:
+        for fd in self._fds:
+            try:
+                os.close(fd)  # the lock goes with the file's last descriptor
+            except OSError:
+                pass
+
+
+def _lock_instance(n: int) -> int | None:
+    """A descriptor holding instance ``n``'s lock, None if another process holds it; -1 if
+    its lock file cannot be made here (another user's folder: only the port check then)."""
+    try:
+        INSTANCE_LOCKS.mkdir(mode=0o777, exist_ok=True)
+        fd = os.open(INSTANCE_LOCKS / f"{n}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError:
+        return -1
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return None
+    return fd
+
+
+def pick_instances(count: int, limit: int = 60) -> InstanceLease:
+    """``count`` ArduPilot instance numbers, each locked for this process
+    (:class:`InstanceLease`) and with its ports free now; the caller releases them."""
+    numbers: list[int] = []
+    fds: list[int] = []
+    for n in range(limit):
+        if len(numbers) == count:
+            break
+        fd = _lock_instance(n)
+        if fd is None:
+            continue  # another cpf process holds it
+        if _instance_free(n):
+            numbers.append(n)
+            if fd >= 0:
+                fds.append(fd)
+        elif fd >= 0:
+            os.close(fd)
+    lease = InstanceLease(tuple(numbers), tuple(fds))
+    if len(numbers) < count:
+        lease.release()
         raise RuntimeError(f"fewer than {count} free ArduPilot instances among 0-{limit - 1}")
-    return out
+    return lease
 
 
 def sitl_argv(opts: ArduPlaneOptions, aid: int, instance: int, parm: Path,
@@ -534,10 +591,12 @@ def run_arduplane_session(opts: ArduPlaneOptions) -> dict[str, Any]:
     old_term = signal.signal(signal.SIGTERM, _raise_interrupted)
     old_int = signal.signal(signal.SIGINT, _raise_interrupted)
     codes: dict[str, int] = {}
+    lease = InstanceLease(())
     try:
         try:
             pilot_ports = find_free_udp_ports(len(ids), opts.host)
-            instances = pick_instances(len(ids))
+            lease = pick_instances(len(ids))
+            instances = list(lease.numbers)
             py = [sys.executable, "-m", "cpf_guidance"]
             jsbsim = opts.physics is Physics.JSBSIM
             o = mission.origin
@@ -585,6 +644,7 @@ def run_arduplane_session(opts: ArduPlaneOptions) -> dict[str, Any]:
                         pass
                     p.close()
     finally:
+        lease.release()  # the ArduPlanes have exited: their instances are free again
         signal.signal(signal.SIGTERM, old_term)
         signal.signal(signal.SIGINT, old_int)
     if opts.progress:

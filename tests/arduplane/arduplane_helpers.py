@@ -29,9 +29,6 @@ __all__ = ["BINARY", "needs_arduplane", "mission_file", "run_cpf_sitl", "read_su
 needs_arduplane = [
     pytest.mark.slow,
     pytest.mark.skipif(not BINARY, reason="CPF_ARDUPLANE is not set (no ArduPlane SITL binary)"),
-    # one worker for all of them: a session picks its ArduPlane instances (TCP 5760 + 10·N)
-    # by the ports free when it starts, so two sessions at once can pick the same one
-    pytest.mark.xdist_group("arduplane"),
 ]
 
 

@@ -109,3 +109,34 @@ def test_parameters_of_each_aircraft():
         assert values["AIRSPEED_MIN"] == lim.airspeed_min_mps
         assert values["AIRSPEED_MAX"] == lim.airspeed_max_mps
         assert values["ROLL_LIMIT_DEG"] == pytest.approx(math.degrees(lim.bank_limit_rad))
+
+
+def test_instances_held_by_one_process_are_not_picked_by_another(tmp_path):
+    """Two sessions started at the same moment both saw instance 0's ports free and both
+    started an ArduPlane on it ("bind failed on port 5760"): an instance number is locked
+    for the process that picked it until it releases it, whatever the ports say. Another
+    process picks around the held ones, and picks them once they are released."""
+    import subprocess
+    import sys
+
+    from cpf_guidance.session.arduplane import pick_instances
+
+    def picked_elsewhere(count: int) -> list[int]:
+        code = ("import json; from cpf_guidance.session.arduplane import pick_instances; "
+                f"print(json.dumps(list(pick_instances({count}).numbers)))")
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             check=True, timeout=120)
+        return [int(n) for n in out.stdout.strip().strip("[]").split(",")]
+
+    lease = pick_instances(2)
+    try:
+        assert len(lease.numbers) == 2
+        other = picked_elsewhere(2)
+        assert not set(other) & set(lease.numbers), (other, lease.numbers)
+        # in this process too: a second pick does not take what the first holds
+        second = pick_instances(1)
+        assert second.numbers[0] not in lease.numbers
+        second.release()
+    finally:
+        lease.release()
+    assert set(lease.numbers) <= set(picked_elsewhere(len(lease.numbers) + len(other)))
