@@ -273,7 +273,8 @@ class VehicleResult(_Json):
 class CompanionCounts(_Json):
     """The companion's own counters: guidance steps and the commands they sent, the
     autopilot's COMMAND_ACKs by ``"command:result"``, frames it did not steer on and why,
-    and its side of the lockstep recovery."""
+    its side of the lockstep recovery, and the autopilot's lockstep mismatch texts it
+    ignored because telemetry followed them (``mismatch_texts_ignored``)."""
 
     steps: int
     roll_commands: int
@@ -289,6 +290,7 @@ class CompanionCounts(_Json):
     answers_resent: int
     frame_copies: int
     held_frames: int
+    mismatch_texts_ignored: int
     test_drops: Mapping[str, int]
 
 

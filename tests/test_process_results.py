@@ -79,7 +79,7 @@ def _companion(**kw) -> CompanionResult:
             steps=70, roll_commands=70, speed_commands=70, altitude_commands=1,
             acks={"176:0": 1}, dropped_before_engage=0, clock_backwards=1,
             invalid_telemetry=0, ticks=5, waiting_clock=0, clock_held=0, answers_resent=0,
-            frame_copies=0, held_frames=1, test_drops={}),
+            frame_copies=0, held_frames=1, mismatch_texts_ignored=2, test_drops={}),
         autopilot_link=AutopilotLinkResult(
             frames_in=900, frames_out=300, rejected=1, rejects={"wrong_address": 1},
             not_for_us={"COMMAND_LONG": 1}, send_errors=0, signed=False, kernel_drops=0,

@@ -29,8 +29,9 @@ coordination inbox, steps, then sends the coordination datagrams, then one datag
 commands (plus a 1 Hz HEARTBEAT, and in lockstep the CPF_LOCKSTEP_ACK last; see
 :mod:`cpf_guidance.wire.lockstep`). The wall clock is used only for link housekeeping
 (re-sending the stream requests until telemetry flows, heartbeats while it does not,
-estimating the autopilot's time when it has gone silent, log flushing), never by the
-guidance. Every decision on what comes in (engagement, the autopilot lost after
+estimating the autopilot's time when it has gone silent, log flushing, the grace of a
+lockstep mismatch text), never by the guidance. Every decision on what comes in
+(engagement, the autopilot lost after
 :data:`~cpf_guidance.companion.core.AUTOPILOT_TIMEOUT_US` of its clock, a clock going back,
 news held until a step can take it) is the core's.
 
@@ -56,9 +57,13 @@ unknown senders, unsigned or replayed frames, telemetry that gives a non-finite 
 a clock that jumps back are counted and dropped. SIGINT/SIGTERM end it cleanly, with its
 logs written; so does its parent process exiting, but only with ``exit_with_parent``
 (``--exit-with-parent``, what ``cpf sitl`` asks of its children): a companion started by a
-person, systemd or a script outlives its launcher. The one message that stops it is its
+person, systemd or a script outlives its launcher. The one message that may stop it is its
 autopilot stand-in saying that their lockstep settings differ
-(:mod:`cpf_guidance.wire.lockstep`): exit status 2.
+(:mod:`cpf_guidance.wire.lockstep`): exit status 2, but only if no telemetry from the
+autopilot has followed within :data:`~cpf_guidance.wire.lockstep.MISMATCH_GRACE_S` of the
+first such text (a genuine mismatched stand-in sends it none). Next to a working autopilot
+such a text is forged or stray: it is ignored, counted (``mismatch_texts_ignored``) and said
+once on stderr.
 
 It says on stderr (``logging``, one line each) when it starts, engages, disengages (the
 autopilot left GUIDED, or was lost), rejoins, and waits for a clock or for GUIDED. With a
@@ -74,7 +79,7 @@ import select
 import time
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from cpf_guidance.core.agent import Agent
@@ -95,6 +100,7 @@ from cpf_guidance.wire.drops import Datagram, DropPlan, drop_plan_from_env
 from cpf_guidance.wire.lockstep import (
     COORD_GIVE_UP_S,
     LOCKSTEP_SENT_ID,
+    MISMATCH_GRACE_S,
     RCVBUF_BYTES,
     LOCKSTEP_TICK_ID,
     RESEND,
@@ -288,6 +294,17 @@ class AutopilotLink:
         self.sock.close()
 
 
+@dataclass(frozen=True)
+class MismatchText:
+    """Mismatch STATUSTEXTs from the autopilot not followed by telemetry yet: whether the
+    stand-in said it runs in lockstep (the first text's), when the first came (monotonic
+    s), and how many have come."""
+
+    standin_lockstep: bool
+    first_s: float
+    texts: int = 1
+
+
 class CompanionProcess:
     """The companion's state and its loop; :func:`run_companion` builds and runs one."""
 
@@ -358,7 +375,9 @@ class CompanionProcess:
         self.report = JsonLines() if opts.report_json else None
         self.t_us = 0  # the autopilot's time as last seen
         self._said_state = EngageState.WAITING_TELEMETRY  # the state last said on stderr
-        self.mismatch: bool | None = None  # a stand-in said it runs in lockstep (or not)
+        self.mismatch: bool | None = None  # stopped: the stand-in runs in lockstep (or not)
+        self._mismatch_text: MismatchText | None = None  # mismatch texts, no telemetry since
+        self.mismatch_texts_ignored = 0  # mismatch texts followed by telemetry
         self._status_seq = 0
         self._next_status = 0.0  # monotonic time of the next status file write
         self.next_heartbeat_us = 0
@@ -472,16 +491,46 @@ class CompanionProcess:
             if mid == LOCKSTEP_TICK_ID:
                 if self.opts.lockstep:
                     tick = int(m.time_usec)
+                    if self._mismatch_text is not None:
+                        self._ignore_mismatch_text()
                 continue
             if mid == _STATUSTEXT:
                 standin_lockstep = mismatch_from(m)
                 if standin_lockstep is not None and standin_lockstep != self.opts.lockstep:
-                    self.mismatch = standin_lockstep
+                    t = self._mismatch_text
+                    self._mismatch_text = MismatchText(standin_lockstep, now) if t is None \
+                        else replace(t, texts=t.texts + 1)
             if core.on_autopilot(m) and mid == _GPI:  # taken (time did not go back)
                 self.t_us = core.heard_autopilot_us
                 self._streaming = self._startup_wall is not None  # at the rates we asked
                 self._last_gpi_wall = now
+                if self._mismatch_text is not None:
+                    self._ignore_mismatch_text()
         return tick
+
+    def _ignore_mismatch_text(self) -> None:
+        """Telemetry taken after mismatch texts: they were not a genuine stand-in's (it
+        sends a companion of the other lockstep kind none), so they are ignored and
+        counted; said once on stderr."""
+        t = self._mismatch_text
+        assert t is not None
+        self._mismatch_text = None
+        if self.mismatch_texts_ignored == 0:
+            log.warning("aircraft %d: ignored a lockstep mismatch text from the autopilot's "
+                        "address (it said the autopilot runs %s): telemetry followed it, so "
+                        "the autopilot is talking to this companion (counted as "
+                        "mismatch_texts_ignored; said once)", self.aid,
+                        "in lockstep" if t.standin_lockstep else "in real time")
+        self.mismatch_texts_ignored += t.texts
+
+    def _mismatch_confirmed(self, now: float) -> bool:
+        """Whether a mismatch text has had no telemetry after it for
+        :data:`MISMATCH_GRACE_S`: the stand-in's lockstep setting is not this companion's."""
+        t = self._mismatch_text
+        if t is None or now - t.first_s < MISMATCH_GRACE_S:
+            return False
+        self.mismatch = t.standin_lockstep
+        return True
 
     def _tick(self, t_us: int) -> None:
         """Lockstep, autopilot link cut: frame ``t_us`` (the stand-in's autopilot time)
@@ -670,16 +719,6 @@ class CompanionProcess:
                 log.info("aircraft %d: the process that started it exited "
                          "(--exit-with-parent): stopping", self.aid)
                 break
-            if self.mismatch is not None:
-                self.stopped_by = CompanionStop(StopCause.LOCKSTEP_MISMATCH)
-                log.error("aircraft %d: lockstep mismatch: the autopilot stand-in runs %s, "
-                          "this companion %s: %s", self.aid,
-                          "in lockstep" if self.mismatch else "in real time",
-                          "does not" if self.mismatch else "is in lockstep",
-                          "start it with --lockstep (or cpf vehicle with --realtime)"
-                          if self.mismatch else
-                          "start it without --lockstep (or cpf vehicle with --lockstep)")
-                break
             if nl_fd in ready:
                 nl.poll(self._session_us(self.t_us))
             if ap_fd in ready:
@@ -688,6 +727,17 @@ class CompanionProcess:
                     self._on_autopilot(msgs, now)
             if self._held is not None:
                 self._take_held(time.monotonic())
+            if self._mismatch_confirmed(time.monotonic()):
+                self.stopped_by = CompanionStop(StopCause.LOCKSTEP_MISMATCH)
+                log.error("aircraft %d: lockstep mismatch: the autopilot stand-in runs %s, "
+                          "this companion %s (no telemetry in the %g s since it said so): %s",
+                          self.aid,
+                          "in lockstep" if self.mismatch else "in real time",
+                          "does not" if self.mismatch else "is in lockstep", MISMATCH_GRACE_S,
+                          "start it with --lockstep (or cpf vehicle with --realtime)"
+                          if self.mismatch else
+                          "start it without --lockstep (or cpf vehicle with --lockstep)")
+                break
         if signals.signum is not None:
             self.stopped_by = CompanionStop(StopCause.SIGNAL, int(signals.signum))
 
@@ -714,6 +764,7 @@ class CompanionProcess:
                 waiting_clock=c.waiting_clock, clock_held=c.clock_held,
                 answers_resent=self.answers_resent, frame_copies=self.frame_copies,
                 held_frames=self.held_frames,
+                mismatch_texts_ignored=self.mismatch_texts_ignored,
                 test_drops=self.drops.report() if self.drops is not None else {}),
             autopilot_link=AutopilotLinkResult(
                 frames_in=apc.frames_in, frames_out=apc.frames_out, rejected=apc.rejected,

@@ -34,10 +34,13 @@ tick, sleep until it.
 
 In a real-time session the clock starts once every companion has sent something
 (``--wait-companions``); alone, ``cpf vehicle --realtime`` starts at once, as an autopilot.
-A companion whose first datagram shows the other lockstep setting (a lockstep stand-in's
-companion without acks, a real-time one's with them) ends the run at once, on both sides
-(outcome ``lockstep_mismatch``, :mod:`cpf_guidance.wire.lockstep`). The process watches the
-one that started it only with ``exit_with_parent`` (``cpf sitl`` asks it).
+A datagram with the companion's identity that shows the other lockstep setting (a lockstep
+stand-in's companion without acks before its START, a real-time one's with them) is answered
+with a mismatch text and dropped; the run ends (outcome ``lockstep_mismatch``, exit status 2;
+:mod:`cpf_guidance.wire.lockstep`) only if :data:`MISMATCH_GRACE_S` later nothing has come
+from the companion to clear it (in lockstep its START, in real time a datagram of this
+kind): one forged or stray datagram does not end a run. The process watches the one that
+started it only with ``exit_with_parent`` (``cpf sitl`` asks it).
 
 The mission's fault timeline (:class:`~cpf_guidance.mission.faults.FaultTimeline`), as the
 world applies it (:mod:`cpf_guidance.wire.lockstep` has the protocol):
@@ -71,6 +74,7 @@ from cpf_guidance.wire.codec import LinkCodec
 from cpf_guidance.wire.drops import Datagram, DropPlan, drop_plan_from_env
 from cpf_guidance.wire.lockstep import (
     LOCKSTEP_SENT_ID,
+    MISMATCH_GRACE_S,
     RCVBUF_BYTES,
     RESEND,
     START,
@@ -97,12 +101,9 @@ from cpf_guidance.standin.aircraft import StandIn, build_standin
 from cpf_guidance.standin.world import Delivery, FrameOut, LinkState, LogRow, StandInWorld
 from cpf_guidance.vehicles.teams import VEHICLE_FACTORIES
 
-__all__ = ["VehicleOptions", "VehicleProcess", "run_vehicle"]
+__all__ = ["MISMATCH_GRACE_S", "VehicleOptions", "VehicleProcess", "run_vehicle"]
 
 _MAX_LEARNED_PEERS = 4
-#: lockstep: how long (wall time) a companion's identity heard without CPF_LOCKSTEP_ACK
-#: before any START may be answered by a START before the run ends as a lockstep mismatch
-MISMATCH_GRACE_S = 5.0
 log = logging.getLogger(__name__)
 #: Where a lockstep frame's wall time goes (vehicle.json ``phases_s``).
 PHASES = ("telemetry_encode", "send", "wait_companions", "commands", "log_advance")
@@ -144,6 +145,7 @@ class Hosted:
     start_retries: int = 0
     stale_acks: int = 0
     companion_heard: float = 0.0  # monotonic time of the companion's last datagram
+    companion_datagrams: int = 0  # datagrams taken from the companion (of this lockstep kind)
     wrong_address: int = 0  # the companion's identity from another address
     before_start: int = 0  # lockstep: the companion's identity before its START
     ticks: int = 0  # lockstep: CPF_LOCKSTEP_TICK sent in place of telemetry (link cut)
@@ -165,6 +167,28 @@ class Hosted:
         return self.codec.counters.rejects_by_reason(
             ((RejectReason.NOT_COMPANION, others), (RejectReason.WRONG_ADDRESS, self.wrong_address),
              (RejectReason.BEFORE_START, self.before_start)))
+
+
+@dataclass(frozen=True)
+class MismatchSign:
+    """A datagram with an aircraft's companion identity of the other lockstep kind: where it
+    came from, when (monotonic s), and how many datagrams the companion had sent then
+    (:attr:`Hosted.companion_datagrams`). Mismatched unless cleared within
+    :data:`MISMATCH_GRACE_S`."""
+
+    addr: Address
+    since_s: float
+    companion_datagrams: int
+
+
+def _started(h: Hosted, sign: MismatchSign) -> bool:
+    """Lockstep: a sign is cleared by the companion's START (the stand-in took it)."""
+    return h.started
+
+
+def _talked_since(h: Hosted, sign: MismatchSign) -> bool:
+    """Real time: a sign is cleared by a datagram without an ack from the companion since."""
+    return h.companion_datagrams > sign.companion_datagrams
 
 
 class VehicleProcess:
@@ -232,9 +256,9 @@ class VehicleProcess:
         self._truth_keys: dict[int, tuple[str, ...]] = {}  # truth columns of truth_rec[aid]
         self.outcome, self.reason = RunOutcome.COMPLETED, ""
         self.mismatched: set[int] = set()  # aircraft whose companion's lockstep is not ours
-        # lockstep: aircraft that heard a datagram of the other kind before any START, and
-        # from where and when (wall time): mismatched unless a START comes in time
-        self._unconfirmed: dict[int, tuple[Address, float]] = {}
+        # aircraft that heard a datagram of the other kind, not cleared yet (first sign)
+        self._unconfirmed: dict[int, MismatchSign] = {}
+        self._cleared = _started if opts.lockstep else _talked_since
         self.loop_wall_s = 0.0
         self.loop_cpu_s = 0.0  # this process's CPU time in its loop (benchmarks)
         self.phases_s = [0.0] * len(PHASES)  # lockstep: wall time per phase of the frames
@@ -334,6 +358,7 @@ class VehicleProcess:
                     continue
                 h.companion = addr
             h.companion_heard = time.monotonic()
+            h.companion_datagrams += 1
             if not is_lockstep_ack(last):
                 self.world.frame_in(aid, mine)
                 continue
@@ -370,33 +395,35 @@ class VehicleProcess:
         """True (the datagram is dropped) if the companion's datagram is of the other
         lockstep kind: in lockstep, one without any CPF_LOCKSTEP_ACK before the START; in
         real time, one with an ack. The sender is told (a STATUSTEXT, see
-        :mod:`cpf_guidance.wire.lockstep`). In real time the run ends at once (outcome
-        LOCKSTEP_MISMATCH, stderr says why); in lockstep only if no START has come
-        :data:`MISMATCH_GRACE_S` after (:meth:`_confirm_mismatch`): before its START anyone
-        can send the companion's identity (a forger, a stray), and one datagram must not
-        end a run the real companion is about to start."""
+        :mod:`cpf_guidance.wire.lockstep`), and the first such datagram not cleared yet is
+        noted: the run ends (outcome LOCKSTEP_MISMATCH, stderr says why) only if nothing
+        clears it within :data:`MISMATCH_GRACE_S` (:meth:`_confirm_mismatch`). Anyone can
+        send the companion's identity (a forger, a stray), and one datagram must not end a
+        run its companion is starting or flying."""
         lockstep = self.opts.lockstep
         acked = any(is_lockstep_ack(m) for m in mine)
         wrong = (not acked and not h.started) if lockstep else acked
         if not wrong:
             return False
         h.sock.sendto(h.codec.encode(mismatch_text(lockstep)), addr)
-        if lockstep:
-            self._unconfirmed.setdefault(h.aid, (addr, time.monotonic()))
-        else:
-            self._mismatched(h.aid, addr)
+        if h.aid not in self._unconfirmed:
+            self._unconfirmed[h.aid] = MismatchSign(addr, time.monotonic(), h.companion_datagrams)
         return True
 
-    def _confirm_mismatch(self) -> None:
-        """Lockstep: each aircraft that heard a datagram of the other kind and still has no
-        START :data:`MISMATCH_GRACE_S` later is mismatched; one that started is not."""
-        now = time.monotonic()
-        for aid, (addr, since) in list(self._unconfirmed.items()):
-            if self.hosted[aid].started:
-                del self._unconfirmed[aid]
-            elif now - since >= MISMATCH_GRACE_S:
-                del self._unconfirmed[aid]
-                self._mismatched(aid, addr)
+    def _confirm_mismatch(self) -> bool:
+        """Each aircraft's sign of a mismatch is dropped once cleared (lockstep: the
+        companion's START; real time: a datagram of this kind from the companion since),
+        and makes the aircraft mismatched if still not cleared :data:`MISMATCH_GRACE_S`
+        after it. True if the run ends (an aircraft is mismatched)."""
+        if self._unconfirmed:
+            now = time.monotonic()
+            for aid, sign in list(self._unconfirmed.items()):
+                if self._cleared(self.hosted[aid], sign):
+                    del self._unconfirmed[aid]
+                elif now - sign.since_s >= MISMATCH_GRACE_S:
+                    del self._unconfirmed[aid]
+                    self._mismatched(aid, sign.addr)
+        return bool(self.mismatched)
 
     def _mismatched(self, aid: int, addr: Address) -> None:
         """The run ends: aircraft ``aid``'s companion at ``addr`` is not of this vehicle's
@@ -458,9 +485,7 @@ class VehicleProcess:
                     self._receive(h, t_us)
                     if taken is not None:
                         taken(h)
-            if self._unconfirmed:
-                self._confirm_mismatch()
-            if self.mismatched:
+            if self._confirm_mismatch():
                 return False
         return True
 
@@ -692,8 +717,8 @@ class VehicleProcess:
                     self._report_kills(report)
                 for h in hosted:
                     self._receive(h, t_us)
-                    if self.mismatched:
-                        return
+                if self._confirm_mismatch():
+                    return
                 self.world.apply(t_us)  # what arrived since; replies go out at once
                 frame_out = self.world.frame_out(t_us)
                 for h in hosted:
@@ -718,7 +743,7 @@ class VehicleProcess:
                     for fd, _ in ready:
                         if fd in self._by_fd:
                             self._receive(self._by_fd[fd], t_us + frame)
-                    if self.mismatched:
+                    if self._confirm_mismatch():
                         return
         finally:
             self.loop_wall_s = time.perf_counter() - wall0

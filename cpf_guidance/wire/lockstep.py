@@ -113,11 +113,25 @@ A mismatch (one side in lockstep, the other not) shows in the companion's first 
 a lockstep companion's every datagram ends with a ``CPF_LOCKSTEP_ACK`` (its first with
 START), a real-time companion's never holds one. A stand-in that sees the other kind
 answers that address with one ``STATUSTEXT`` (severity ERROR) that starts with
-:data:`MISMATCH_PREFIX` (:func:`mismatch_text`: which side it is on), says so on its
-stderr and ends its run (outcome ``lockstep_mismatch``; a lockstep stand-in once no START
-has followed within its grace, ``standin.process.MISMATCH_GRACE_S``, since a forger can send
-a companion's identity before it starts); a companion that receives that text from its
-autopilot says so and stops (exit status 2). Neither waits at frame 0.
+:data:`MISMATCH_PREFIX` (:func:`mismatch_text`: which side it is on). Anyone can send a
+companion's identity, or an autopilot's text (a forger, a stray datagram), and no datagram
+from the network ends a run or stops a companion: each side ends only if, within
+:data:`MISMATCH_GRACE_S` of wall time, nothing has shown the other to be of its kind after
+all:
+
+- a lockstep stand-in, if no START has come from the companion since the datagram without
+  an ack;
+- a real-time stand-in, if no datagram of its kind (no ack) has come from the companion
+  since the one with an ack;
+- a companion, if it has taken no telemetry from its autopilot (a GLOBAL_POSITION_INT its
+  core took, a lockstep tick) since the first text. A genuine mismatched stand-in sends
+  it none: it never learns the address of a companion of the other kind. A text followed
+  by telemetry is ignored, counted (``mismatch_texts_ignored``) and said once on stderr.
+
+The stand-in then says so on its stderr and ends its run (outcome ``lockstep_mismatch``,
+exit status 2); the companion says so and stops (exit status 2). A genuine mismatch so ends
+both about :data:`MISMATCH_GRACE_S` after the companion's first datagram; neither waits at
+frame 0 (nor for the start timeout).
 """
 
 from __future__ import annotations
@@ -128,13 +142,18 @@ from cpf_guidance.wire import cpfmav
 from cpf_guidance.wire.fastframe import message_builder
 
 __all__ = ["COORD_GIVE_UP_S", "COORD_RESEND_ID", "COORD_SEQ_ID", "LOCKSTEP_ACK_ID",
-           "LOCKSTEP_SENT_ID", "LOCKSTEP_TICK_ID", "MISMATCH_PREFIX", "RCVBUF_BYTES", "RESEND",
+           "LOCKSTEP_SENT_ID", "LOCKSTEP_TICK_ID", "MISMATCH_GRACE_S", "MISMATCH_PREFIX",
+           "RCVBUF_BYTES", "RESEND",
            "START", "Backoff", "Retry", "coord_resend", "coord_seq", "frame_time_us",
            "is_lockstep_ack", "is_lockstep_tick", "lockstep_ack", "lockstep_sent",
            "lockstep_tick", "mismatch_from", "mismatch_text"]
 
 #: how a stand-in's STATUSTEXT tells a companion that their lockstep settings differ
 MISMATCH_PREFIX = "CPF lockstep mismatch: "
+#: wall time (s) a sign of a mismatch waits for its answer before it ends anything: on a
+#: stand-in, a datagram of the other kind for its companion's START (lockstep) or for a
+#: datagram of its own kind (real time); on a companion, a mismatch text for telemetry
+MISMATCH_GRACE_S = 5.0
 
 START = cpfmav.CPF_LOCKSTEP_FLAGS_START
 LOCKSTEP_ACK_ID = cpfmav.MAVLINK_MSG_ID_CPF_LOCKSTEP_ACK

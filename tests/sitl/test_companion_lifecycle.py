@@ -1,6 +1,7 @@
 """The drop-in companion and the stand-ins as a person or a script starts them: the companion
 outlives its launcher (unless told --exit-with-parent), rewrites its status file while it
-runs, and a stand-in and a companion that disagree on lockstep both say so and exit."""
+runs, and a stand-in and a companion that disagree on lockstep both say so and exit, while
+one forged or stray datagram ends neither."""
 
 from __future__ import annotations
 
@@ -262,3 +263,178 @@ def test_one_datagram_of_the_other_kind_before_the_start_does_not_end_the_run(th
     else:
         assert vp.outcome is RunOutcome.LOCKSTEP_MISMATCH, vp.reason
         assert vp.mismatched == {1}
+
+
+def _json_line(proc: subprocess.Popen, timeout_s: float, what: str) -> dict:
+    """The next line of ``proc``'s stdout as JSON, waited for at most ``timeout_s``."""
+    import select
+
+    ready, _, _ = select.select([proc.stdout], [], [], timeout_s)
+    assert ready, f"timed out waiting for {what}"
+    line = proc.stdout.readline()
+    assert line, f"{what}: stdout closed (exit status {proc.wait(30)})"
+    return json.loads(line)
+
+
+def _stopped(proc: subprocess.Popen, timeout_s: float = 30.0) -> tuple[str, str]:
+    """SIGTERM ``proc`` if still running; its stdout and stderr once it has exited."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    return proc.communicate(timeout=timeout_s)
+
+
+@pytest.mark.parametrize("then_companion", [True, False],
+                         ids=["then its companion", "nothing more"])
+def test_one_acked_datagram_does_not_end_a_real_time_run(ported_mission, then_companion):
+    """A real-time stand-in that hears one datagram with its companion's identity carrying a
+    CPF_LOCKSTEP_ACK (a forger, a stray) tells the sender and flies on: the real real-time
+    companion's datagrams (without acks) clear it, and the run completes with the commands
+    taken; with nothing of the real-time kind within MISMATCH_GRACE_S it is a lockstep
+    mismatch (not at once)."""
+    import socket
+
+    from cpf_guidance.mission import load_mission
+    from cpf_guidance.results import RunOutcome
+    from cpf_guidance.runtime import StopSignals
+    from cpf_guidance.standin.process import MISMATCH_GRACE_S, VehicleOptions, VehicleProcess
+    from cpf_guidance.wire import cpfmav
+    from cpf_guidance.wire.codec import LinkCodec
+    from cpf_guidance.wire.lockstep import lockstep_ack, mismatch_from
+
+    mission, port = ported_mission
+    # completing needs more wall time than the grace; the mismatch must come long before
+    duration_s = MISMATCH_GRACE_S + 3.0 if then_companion else 6 * MISMATCH_GRACE_S
+    m = load_mission(mission, [f"session.duration_s={duration_s}"])
+    vp = VehicleProcess(VehicleOptions(m, "unicycle", lockstep=False))
+    signals = StopSignals()
+    companion = None
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as forger:
+            forger.settimeout(30.0)
+            forger.sendto(LinkCodec(1, 191).encode(lockstep_ack(0, 1, 1, start=True)),
+                          ("127.0.0.1", port))  # first in the stand-in's queue
+            if then_companion:
+                companion = subprocess.Popen(
+                    [*CPF, "companion", "--mission", mission, "--aircraft", "1", "--autopilot",
+                     f"udpout://127.0.0.1:{port}", "--report-json"],
+                    cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                assert _json_line(companion, 120, "the companion's ready line")["ready"]
+            t0 = time.monotonic()
+            vp.run_realtime(signals, None)
+            wall_s = time.monotonic() - t0
+            told, _ = forger.recvfrom(4096)  # the sender was told, whatever came next
+            a1 = vp.result().aircraft[1]
+        texts = [m for m in LinkCodec(99, 191).decode_datagram(told).messages
+                 if m.get_msgId() == cpfmav.MAVLINK_MSG_ID_STATUSTEXT]
+        assert [mismatch_from(t) for t in texts] == [False]  # "the autopilot is real time"
+    finally:
+        signals.restore()
+        vp.close()
+        c_err = _stopped(companion)[1] if companion is not None else ""
+    if then_companion:
+        assert vp.outcome is RunOutcome.COMPLETED, (vp.reason, c_err)
+        assert vp.mismatched == set() and not vp._unconfirmed
+        assert a1.attitude_targets > 0, c_err
+        assert "lockstep mismatch" not in c_err  # the companion was told nothing
+    else:
+        assert vp.outcome is RunOutcome.LOCKSTEP_MISMATCH, vp.reason
+        assert vp.mismatched == {1} and a1.attitude_targets == 0
+        assert wall_s >= MISMATCH_GRACE_S  # ended after the grace, not at once
+
+
+class _Relay:
+    """A UDP hop between a companion (``udpout`` to it) and its autopilot's port, as a
+    router (mavlink-router, MAVProxy) sits on an aircraft: each datagram goes on to the
+    other side. Before the autopilot's datagrams numbered ``inject_at`` (from 1), it sends
+    the companion ``forged`` from its own address, the autopilot's for the companion."""
+
+    def __init__(self, autopilot_port: int, forged: bytes, inject_at: tuple[int, ...]) -> None:
+        import socket
+        import threading
+
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.2)
+        self.port = self.sock.getsockname()[1]
+        self.autopilot = ("127.0.0.1", autopilot_port)
+        self.forged, self.inject_at = forged, inject_at
+        self.from_autopilot = 0
+        self.injected = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        companion = None
+        while not self._stop.is_set():
+            try:
+                data, addr = self.sock.recvfrom(65536)
+            except TimeoutError:
+                continue
+            if addr == self.autopilot:
+                if companion is None:
+                    continue
+                self.from_autopilot += 1
+                if self.from_autopilot in self.inject_at:
+                    self.sock.sendto(self.forged, companion)
+                    self.injected += 1
+                self.sock.sendto(data, companion)
+            else:
+                companion = addr
+                self.sock.sendto(data, self.autopilot)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(10)
+        self.sock.close()
+
+
+def test_a_forged_mismatch_text_beside_a_working_autopilot_does_not_stop_the_companion(
+        tmp_path, ported_mission):
+    """A real-time companion flying a real-time stand-in through a router gets a STATUSTEXT
+    from the autopilot's address saying the autopilot runs in lockstep, just before the
+    first telemetry and again later: telemetry follows, so the companion ignores both
+    (counted, said once on stderr) and flies on past MISMATCH_GRACE_S to the end of the
+    run; it stops only when told to (SIGTERM)."""
+    from cpf_guidance.standin.process import MISMATCH_GRACE_S
+    from cpf_guidance.wire.codec import LinkCodec
+    from cpf_guidance.wire.lockstep import mismatch_text
+
+    mission, port = ported_mission
+    logs = tmp_path / "logs"
+    vehicle = subprocess.Popen(
+        [*CPF, "vehicle", mission, "--realtime", "--wait-companions", "--model", "unicycle",
+         "--set", f"session.duration_s={MISMATCH_GRACE_S + 3.0}", "--log-dir", str(logs),
+         "--report-json"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    companion = relay = None
+    try:
+        assert _json_line(vehicle, 120, "the vehicle's ready line")["ready"] is True
+        relay = _Relay(port, LinkCodec(1, 1).encode(mismatch_text(True)), inject_at=(1, 50))
+        companion = subprocess.Popen(
+            [*CPF, "companion", "--mission", mission, "--aircraft", "1", "--autopilot",
+             f"udpout://127.0.0.1:{relay.port}", "--log-dir", str(logs)],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        # the vehicle's clock starts at the companion's first datagram and the first forged
+        # text goes just before its first telemetry: the run's end is more than the grace
+        # after that text
+        _, v_err = vehicle.communicate(timeout=300)
+        assert vehicle.returncode == 0, v_err
+        assert companion.poll() is None, companion.communicate(timeout=30)[1]
+        _, c_err = _stopped(companion)
+    finally:
+        for p in (vehicle, companion):
+            if p is not None and p.poll() is None:
+                p.kill()
+        if relay is not None:
+            relay.close()
+    assert companion.returncode == 0, c_err
+    assert relay.injected == 2
+    result = json.loads((logs / "companion_1.json").read_text())
+    assert result["final"] is True and result["stopped_by"] == f"signal {int(signal.SIGTERM)}"
+    assert result["companion"]["mismatch_texts_ignored"] == 2
+    assert result["companion"]["steps"] > 0
+    ignored = [line for line in c_err.splitlines() if "ignored a lockstep mismatch text" in line]
+    assert len(ignored) == 1 and "runs in lockstep" in ignored[0], c_err
+    assert "lockstep mismatch: the autopilot stand-in runs" not in c_err
+    v = json.loads((logs / "vehicle.json").read_text())
+    assert v["outcome"] == "completed" and v["aircraft"]["1"]["attitude_targets"] > 0
