@@ -396,8 +396,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "'aircraft[0].link.autopilot_port=14560'; cpf sitl picks free ports by "
                     "itself). Lockstep needs companions started with --lockstep, real time "
                     "companions without it: a mismatch is detected at the first datagram, "
-                    "said on both sides, and both exit with status 2. Exit status: 0 the run "
-                    "completed, 1 it ended early (vehicle.json names why), 2 bad input.")
+                    "said on both sides, and both exit with status 2 once nothing has "
+                    "cleared it for 5 s (one forged datagram ends nothing). Exit status: 0 "
+                    "the run completed, 1 it ended early (vehicle.json names why), 2 bad "
+                    "input or a lockstep mismatch.")
     v.add_argument("mission", help="mission file (YAML), its autopilot ports set")
     v.add_argument("--aircraft", type=T.mavlink_id, action="append", metavar="ID",
                    help="host this aircraft (repeatable; default: all)")
