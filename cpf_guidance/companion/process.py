@@ -61,7 +61,8 @@ person, systemd or a script outlives its launcher. The one message that may stop
 autopilot stand-in saying that their lockstep settings differ
 (:mod:`cpf_guidance.wire.lockstep`): exit status 2, but only if no telemetry from the
 autopilot has followed within :data:`~cpf_guidance.wire.lockstep.MISMATCH_GRACE_S` of the
-first such text (a genuine mismatched stand-in sends it none). Next to a working autopilot
+first such text (a genuine mismatched stand-in sends it none) and the text came again (a
+genuine one answers each of the companion's datagrams). Next to a working autopilot
 such a text is forged or stray: it is ignored, counted (``mismatch_texts_ignored``) and said
 once on stderr.
 
@@ -524,10 +525,14 @@ class CompanionProcess:
         self.mismatch_texts_ignored += t.texts
 
     def _mismatch_confirmed(self, now: float) -> bool:
-        """Whether a mismatch text has had no telemetry after it for
-        :data:`MISMATCH_GRACE_S`: the stand-in's lockstep setting is not this companion's."""
+        """Whether mismatch texts have had no telemetry after them for
+        :data:`MISMATCH_GRACE_S` and came more than once: the stand-in's lockstep setting is
+        not this companion's. A genuine stand-in answers each of the companion's datagrams
+        with one (its START or stream requests, re-sent every ``startup_retry_s``, and its
+        heartbeats), so it says so again within the grace; one text alone, forged or stray,
+        never stops the companion, even before its autopilot has sent any telemetry."""
         t = self._mismatch_text
-        if t is None or now - t.first_s < MISMATCH_GRACE_S:
+        if t is None or t.texts < 2 or now - t.first_s < MISMATCH_GRACE_S:
             return False
         self.mismatch = t.standin_lockstep
         return True

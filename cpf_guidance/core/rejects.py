@@ -54,3 +54,5 @@ class RejectReason(enum.StrEnum):
     WRONG_ADDRESS = "wrong_address"  # the expected identity from an unexpected address
     NOT_COMPANION = "not_companion"  # another system than the companion (heartbeats aside)
     BEFORE_START = "before_start"  # the companion's identity before the session started
+    OTHER_LOCKSTEP_KIND = "other_lockstep_kind"  # the companion's identity, of the other
+    # lockstep kind (a stand-in answers it with the mismatch text, wire/lockstep.py)

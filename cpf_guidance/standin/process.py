@@ -148,6 +148,7 @@ class Hosted:
     companion_datagrams: int = 0  # datagrams taken from the companion (of this lockstep kind)
     wrong_address: int = 0  # the companion's identity from another address
     before_start: int = 0  # lockstep: the companion's identity before its START
+    other_kind: int = 0  # the companion's identity of the other lockstep kind (answered)
     ticks: int = 0  # lockstep: CPF_LOCKSTEP_TICK sent in place of telemetry (link cut)
     # lockstep recovery (cpf_guidance.wire.lockstep, "Recovery")
     frame: tuple[list, bytes, Datagram] | None = None  # this frame's datagram to the companion
@@ -162,11 +163,13 @@ class Hosted:
     def rejects_by_reason(self) -> dict[str, int]:
         """What this stand-in's link refused, by reason: the codec's rejects, other
         systems' messages (heartbeats aside: a GCS saying hello is streamed to), the
-        companion's identity from a wrong address or before its start."""
+        companion's identity from a wrong address, before its start or of the other
+        lockstep kind."""
         others = sum(n for k, n in self.from_others.items() if k != "HEARTBEAT")
         return self.codec.counters.rejects_by_reason(
             ((RejectReason.NOT_COMPANION, others), (RejectReason.WRONG_ADDRESS, self.wrong_address),
-             (RejectReason.BEFORE_START, self.before_start)))
+             (RejectReason.BEFORE_START, self.before_start),
+             (RejectReason.OTHER_LOCKSTEP_KIND, self.other_kind)))
 
 
 @dataclass(frozen=True)
@@ -362,10 +365,8 @@ class VehicleProcess:
             if not is_lockstep_ack(last):
                 self.world.frame_in(aid, mine)
                 continue
-            body = mine[:-1]
-            if not lockstep:
-                self.world.frame_in(aid, [m for m in body if not is_lockstep_ack(m)])
-            elif last.flags & START:
+            body = mine[:-1]  # lockstep only: _mismatch dropped a real-time one with an ack
+            if last.flags & START:
                 if h.started:
                     h.start_retries += 1
                 else:
@@ -405,6 +406,7 @@ class VehicleProcess:
         wrong = (not acked and not h.started) if lockstep else acked
         if not wrong:
             return False
+        h.other_kind += len(mine)
         h.sock.sendto(h.codec.encode(mismatch_text(lockstep)), addr)
         if h.aid not in self._unconfirmed:
             self._unconfirmed[h.aid] = MismatchSign(addr, time.monotonic(), h.companion_datagrams)

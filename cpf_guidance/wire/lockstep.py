@@ -124,8 +124,11 @@ all:
 - a real-time stand-in, if no datagram of its kind (no ack) has come from the companion
   since the one with an ack;
 - a companion, if it has taken no telemetry from its autopilot (a GLOBAL_POSITION_INT its
-  core took, a lockstep tick) since the first text. A genuine mismatched stand-in sends
-  it none: it never learns the address of a companion of the other kind. A text followed
+  core took, a lockstep tick) since the first text, and the text came more than once. A
+  genuine mismatched stand-in sends it no telemetry (it never learns the address of a
+  companion of the other kind) and answers each of its datagrams with the text (START or
+  stream requests re-sent every ``startup_retry_s``, heartbeats); one text alone never
+  stops a companion. A text followed
   by telemetry is ignored, counted (``mismatch_texts_ignored``) and said once on stderr.
 
 The stand-in then says so on its stderr and ends its run (outcome ``lockstep_mismatch``,

@@ -254,9 +254,11 @@ def test_one_datagram_of_the_other_kind_before_the_start_does_not_end_the_run(th
                                                                           start=True)),
                                 ("127.0.0.1", a.link.autopilot_port))
             vp.run_lockstep(signals, None)
+            a1 = vp.result().aircraft[1]
     finally:
         signals.restore()
         vp.close()
+    assert a1.rejects.get("other_lockstep_kind") == 1, a1.rejects  # the forged heartbeat
     if then_start:
         assert vp.outcome is RunOutcome.TIMEOUT, vp.reason
         assert "no lockstep ack for t = 0 s" in vp.reason
@@ -327,6 +329,8 @@ def test_one_acked_datagram_does_not_end_a_real_time_run(ported_mission, then_co
         texts = [m for m in LinkCodec(99, 191).decode_datagram(told).messages
                  if m.get_msgId() == cpfmav.MAVLINK_MSG_ID_STATUSTEXT]
         assert [mismatch_from(t) for t in texts] == [False]  # "the autopilot is real time"
+        # the forged datagram (one message) is counted where a link's refusals are
+        assert a1.rejects.get("other_lockstep_kind") == 1, a1.rejects
     finally:
         signals.restore()
         vp.close()
@@ -438,3 +442,53 @@ def test_a_forged_mismatch_text_beside_a_working_autopilot_does_not_stop_the_com
     assert "lockstep mismatch: the autopilot stand-in runs" not in c_err
     v = json.loads((logs / "vehicle.json").read_text())
     assert v["outcome"] == "completed" and v["aircraft"]["1"]["attitude_targets"] > 0
+
+
+@pytest.mark.parametrize("lockstep", [False, True], ids=["real time", "lockstep"])
+def test_one_mismatch_text_alone_never_stops_a_companion(tmp_path, ported_mission, lockstep):
+    """A companion whose autopilot has sent no telemetry yet (a real ArduPilot not answering
+    its stream requests yet, a lockstep stand-in waiting for the other companions) gets one
+    mismatch text, forged or stray, and nothing more: it keeps asking its autopilot past
+    MISMATCH_GRACE_S (a genuine stand-in would have answered its later datagrams with the
+    text again) and stops only when told to."""
+    import socket
+
+    from cpf_guidance.wire.codec import LinkCodec
+    from cpf_guidance.wire.lockstep import MISMATCH_GRACE_S, mismatch_text
+
+    mission, _ = ported_mission
+    logs = tmp_path / "logs"
+    ap = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    ap.bind(("127.0.0.1", 0))
+    companion = subprocess.Popen(
+        [*CPF, "companion", "--mission", mission, "--aircraft", "1", "--autopilot",
+         f"udpout://127.0.0.1:{ap.getsockname()[1]}", "--log-dir", str(logs),
+         *(["--lockstep"] if lockstep else [])],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        ap.settimeout(120)
+        _, sender = ap.recvfrom(4096)  # its first datagram (stream requests, START)
+        ap.sendto(LinkCodec(1, 1).encode(mismatch_text(not lockstep)), sender)
+        told = time.monotonic()
+        ap.settimeout(1.0)
+        after_grace = 0  # its datagrams once the grace is over (it asks again every 2 s)
+        while after_grace < 2:
+            assert companion.poll() is None, companion.communicate(timeout=30)[1]
+            assert time.monotonic() - told < 120, "the companion went silent"
+            try:
+                ap.recvfrom(4096)
+            except TimeoutError:
+                continue
+            if time.monotonic() - told > MISMATCH_GRACE_S + 0.5:
+                after_grace += 1
+        assert companion.poll() is None, companion.communicate(timeout=30)[1]
+        _, err = _stopped(companion)
+    finally:
+        if companion.poll() is None:
+            companion.kill()
+        ap.close()
+    assert companion.returncode == 0, err
+    assert "lockstep mismatch" not in err
+    result = json.loads((logs / "companion_1.json").read_text())
+    assert result["stopped_by"] == f"signal {int(signal.SIGTERM)}"
+    assert result["companion"]["mismatch_texts_ignored"] == 0  # no telemetry ever came
