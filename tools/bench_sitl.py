@@ -150,6 +150,8 @@ TARGETS = (
 )
 
 
+#: this machine's CPU cores (the bound of the loop's CPU time per frame)
+CORES = os.cpu_count() or 1
 #: the lockstep's shape alone (:func:`_lockstep_shape_s`) beside each SITL figure:
 #: {key: (the figure whose mission it flies, pipelined)}
 SHAPES = {f"{kind}_{n}": (fig, kind == "pipelined")
@@ -319,6 +321,7 @@ def _sitl(mission, model: str) -> tuple[float, float, dict]:
     per_frame["vehicle_cpu"] = cpu.get("vehicle", math.nan) / frames * 1e6
     comps = [v for k, v in cpu.items() if k.startswith("companion_")]
     per_frame["companion_cpu"] = (sum(comps) / len(comps) if comps else math.nan) / frames * 1e6
+    per_frame["all_cpu"] = (cpu.get("vehicle", math.nan) + sum(comps)) / frames * 1e6
     return sess["loop_wall_s"], total, per_frame
 
 
@@ -374,7 +377,7 @@ def targets(args) -> int:
     extra: dict[str, list[float]] = {k: [] for k in (
         "floor_3", "floor_3_50", "floor_10", "help_s", "mem100", "mem2000", "mem100p",
         "mem2000p", "jsbsim_step_us", "agent_step_us", "sitl_total_s", "sitl_loop_s",
-        "transport_us", *SHAPES)}
+        "transport_us", "cpu_bound", *SHAPES)}
     phases = []
     sim = [sys.executable, "-m", "cpf_guidance", "simulate", str(fig3), "--model", "unicycle",
            "--quiet"]
@@ -398,6 +401,10 @@ def targets(args) -> int:
         if want & {"sitl_3_20hz", "session_overhead"}:
             (loop, total, ph), floor3 = beside(m3, lambda: _sitl(m3, model))
             phases.append(ph)
+            # the processes' CPU in the loop shared over the machine's cores: a bound on the
+            # loop's wall time that no scheduling of this code beats
+            frames3 = args.duration * m3.guidance.rate_hz
+            extra["cpu_bound"].append(ph["all_cpu"] * 1e-6 * frames3 / CORES / floor3)
         runs["sitl_3_20hz"].append(loop / floor3)
         if "sitl_3_50hz" in want:
             loop50, floor3_50 = beside(m3_50, lambda: _sitl(m3_50, model)[0])
@@ -472,19 +479,23 @@ def targets(args) -> int:
     print(f"the lockstep's transport alone (a datagram to each of 3 processes and back, nothing "
           f"else): {e['transport_us']:.0f} µs per frame; the SITL figures move with it, the "
           f"floor does not")
-    print("the lockstep's shape with nothing else in it (each aircraft's bare JSBSim flown at "
-          "the answer of its own forked process, which answers at once; a floor no code in a "
-          "SITL of one process per aircraft can go below on this machine): "
-          + ", ".join(f"{e[f'shape_{k}']:.2f}x" for k in ("3", "3_50", "10"))
-          + " the floor (3 aircraft, 50 Hz, 10); the physics flown while the processes answer "
-          "(a frame of command delay, not this lockstep): "
-          + ", ".join(f"{e[f'pipelined_{k}']:.2f}x" for k in ("3", "3_50", "10")))
+    if not all(math.isnan(e[k]) for k in SHAPES):
+        print("the lockstep's shape with nothing else in it (each aircraft's bare JSBSim flown at "
+              "the answer of its own forked process, which answers at once; a floor no code in a "
+              "SITL of one process per aircraft can go below on this machine): "
+              + ", ".join(f"{e[f'shape_{k}']:.2f}x" for k in ("3", "3_50", "10"))
+              + " the floor (3 aircraft, 50 Hz, 10); the physics flown while the processes answer "
+              "(a frame of command delay, not this lockstep): "
+              + ", ".join(f"{e[f'pipelined_{k}']:.2f}x" for k in ("3", "3_50", "10")))
     if not phases:
         return 0
     print("where a lockstep frame of the SITL goes (3 aircraft, vehicle process, µs per frame; "
           "the phases in wall time; vehicle_cpu the process's CPU time in the loop, "
-          "companion_cpu a companion's, the mean of the three):")
+          "companion_cpu a companion's, the mean of the three, all_cpu the four's sum):")
     print("  " + ", ".join(f"{k} {med(p[k] for p in phases):.0f}" for k in phases[0]))
+    print(f"the loop's CPU (the vehicle's and the companions', all_cpu) shared over this "
+          f"machine's {CORES} cores: {e['cpu_bound']:.2f}x the floor; with this code no lockstep "
+          f"loop of 3 aircraft goes faster here")
     return 0
 
 

@@ -463,6 +463,7 @@ def summarize(log: TeamLog, *, model: str, transport: str, wall_s: float,
         mean_speed = _mean_speed(t, thetas[alive[:, -1]].mean(axis=0))
     else:
         final_spread, settle, mean_speed = 0.0 if len(ids) == 1 else math.nan, None, math.nan
+    thetas = alive = spread = None  # (aircraft, frames) arrays: freed before the next ones
     # the aircraft themselves
     form = aircraft_formation(m, log.series())
     a_spread = form.spread_m
