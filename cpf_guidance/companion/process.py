@@ -101,9 +101,9 @@ from cpf_guidance.wire.drops import Datagram, DropPlan, drop_plan_from_env
 from cpf_guidance.wire.lockstep import (
     COORD_GIVE_UP_S,
     LOCKSTEP_SENT_ID,
+    LOCKSTEP_TICK_ID,
     MISMATCH_GRACE_S,
     RCVBUF_BYTES,
-    LOCKSTEP_TICK_ID,
     RESEND,
     frame_time_us,
     lockstep_ack,
@@ -376,7 +376,6 @@ class CompanionProcess:
         self.report = JsonLines() if opts.report_json else None
         self.t_us = 0  # the autopilot's time as last seen
         self._said_state = EngageState.WAITING_TELEMETRY  # the state last said on stderr
-        self.mismatch: bool | None = None  # stopped: the stand-in runs in lockstep (or not)
         self._mismatch_text: MismatchText | None = None  # mismatch texts, no telemetry since
         self.mismatch_texts_ignored = 0  # mismatch texts followed by telemetry
         self._status_seq = 0
@@ -532,10 +531,7 @@ class CompanionProcess:
         heartbeats), so it says so again within the grace; one text alone, forged or stray,
         never stops the companion, even before its autopilot has sent any telemetry."""
         t = self._mismatch_text
-        if t is None or t.texts < 2 or now - t.first_s < MISMATCH_GRACE_S:
-            return False
-        self.mismatch = t.standin_lockstep
-        return True
+        return t is not None and t.texts >= 2 and now - t.first_s >= MISMATCH_GRACE_S
 
     def _tick(self, t_us: int) -> None:
         """Lockstep, autopilot link cut: frame ``t_us`` (the stand-in's autopilot time)
@@ -734,13 +730,15 @@ class CompanionProcess:
                 self._take_held(time.monotonic())
             if self._mismatch_confirmed(time.monotonic()):
                 self.stopped_by = CompanionStop(StopCause.LOCKSTEP_MISMATCH)
+                standin_lockstep = self._mismatch_text.standin_lockstep
                 log.error("aircraft %d: lockstep mismatch: the autopilot stand-in runs %s, "
                           "this companion %s (no telemetry in the %g s since it said so): %s",
                           self.aid,
-                          "in lockstep" if self.mismatch else "in real time",
-                          "does not" if self.mismatch else "is in lockstep", MISMATCH_GRACE_S,
+                          "in lockstep" if standin_lockstep else "in real time",
+                          "does not" if standin_lockstep else "is in lockstep",
+                          MISMATCH_GRACE_S,
                           "start it with --lockstep (or cpf vehicle with --realtime)"
-                          if self.mismatch else
+                          if standin_lockstep else
                           "start it without --lockstep (or cpf vehicle with --lockstep)")
                 break
         if signals.signum is not None:

@@ -275,7 +275,6 @@ def _lock_instance(n: int) -> int | None:
     """A descriptor holding instance ``n``'s lock, None if another process holds it; -1 if
     its lock file cannot be made here (another user's folder: only the port check then)."""
     try:
-        INSTANCE_LOCKS.mkdir(mode=0o777, exist_ok=True)
         fd = os.open(INSTANCE_LOCKS / f"{n}.lock", os.O_RDWR | os.O_CREAT, 0o666)
     except OSError:
         return -1
@@ -292,6 +291,10 @@ def pick_instances(count: int, limit: int = 60) -> InstanceLease:
     (:class:`InstanceLease`) and with its ports free now; the caller releases them."""
     numbers: list[int] = []
     fds: list[int] = []
+    try:
+        INSTANCE_LOCKS.mkdir(mode=0o777, exist_ok=True)
+    except OSError:
+        pass  # its lock files cannot be made: the port check alone (_lock_instance)
     for n in range(limit):
         if len(numbers) == count:
             break

@@ -128,8 +128,8 @@ all:
   genuine mismatched stand-in sends it no telemetry (it never learns the address of a
   companion of the other kind) and answers each of its datagrams with the text (START or
   stream requests re-sent every ``startup_retry_s``, heartbeats); one text alone never
-  stops a companion. A text followed
-  by telemetry is ignored, counted (``mismatch_texts_ignored``) and said once on stderr.
+  stops a companion. A text followed by telemetry is ignored, counted
+  (``mismatch_texts_ignored``) and said once on stderr.
 
 The stand-in then says so on its stderr and ends its run (outcome ``lockstep_mismatch``,
 exit status 2); the companion says so and stops (exit status 2). A genuine mismatch so ends
@@ -148,7 +148,7 @@ __all__ = ["COORD_GIVE_UP_S", "COORD_RESEND_ID", "COORD_SEQ_ID", "LOCKSTEP_ACK_I
            "LOCKSTEP_SENT_ID", "LOCKSTEP_TICK_ID", "MISMATCH_GRACE_S", "MISMATCH_PREFIX",
            "RCVBUF_BYTES", "RESEND",
            "START", "Backoff", "Retry", "coord_resend", "coord_seq", "frame_time_us",
-           "is_lockstep_ack", "is_lockstep_tick", "lockstep_ack", "lockstep_sent",
+           "is_lockstep_ack", "lockstep_ack", "lockstep_sent",
            "lockstep_tick", "mismatch_from", "mismatch_text"]
 
 #: how a stand-in's STATUSTEXT tells a companion that their lockstep settings differ
@@ -231,10 +231,6 @@ def lockstep_tick(t_us: int, target_system: int, target_component: int = 191
                   ) -> cpfmav.MAVLink_message:
     """``CPF_LOCKSTEP_TICK``: frame ``t_us`` has begun (to a companion whose link is cut)."""
     return _new_tick(t_us, target_system, target_component)
-
-
-def is_lockstep_tick(msg: cpfmav.MAVLink_message) -> bool:
-    return msg.get_msgId() == LOCKSTEP_TICK_ID
 
 
 def lockstep_sent(sender: int, receiver: int, count: int, target_system: int,
